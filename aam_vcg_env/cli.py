@@ -1,0 +1,107 @@
+"""The ``aam-vcg`` command line.
+
+    aam-vcg run [--scenario NAME|FILE] [--variant P4] [--multipliers 1,1,100] [--json FILE] [--plots DIR]
+
+With no options ``aam-vcg run`` runs the paper's nominal case (agent 3 misreports x100, P4)
+and writes ``results/outcome.json`` and the figures into ``results/``. Bad input ends with one
+readable line on stderr and exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+import planners
+from aam_vcg_env import scenarios
+from aam_vcg_env.tables import outcome_summary, outcome_table
+
+DEFAULT_RESULTS = Path("results")
+
+
+def parse_multipliers(text: str) -> list:
+    """``"1,1,100"`` -> ``[1.0, 1.0, 100.0]``; ``"1,2:0.5,1"`` gives agent 1 ``(lambda_Q, lambda_R) = (2, 0.5)``."""
+    values = []
+    for item in text.split(","):
+        item = item.strip()
+        try:
+            if ":" in item:
+                q, r = item.split(":")
+                values.append((float(q), float(r)))
+            else:
+                values.append(float(item))
+        except ValueError:
+            raise planners.ValidationError("multipliers", f"cannot read {item!r} as a number") from None
+    if any(isinstance(v, tuple) for v in values):
+        values = [v if isinstance(v, tuple) else (v, v) for v in values]
+    return values
+
+
+def _run(args: argparse.Namespace) -> int:
+    problem = scenarios.get(args.scenario, **({"n_agents": args.agents} if args.agents else {}))
+    if args.multipliers is None:
+        multipliers = scenarios.nominal_multipliers(problem.n_agents)
+    else:
+        multipliers = parse_multipliers(args.multipliers)
+    outcome = planners.run(
+        problem,
+        multipliers,
+        args.variant,
+        pivot=args.pivot,
+        bounded_mixing=not args.unbounded_mixing,
+        qp_backend=args.qp_backend,
+    )
+    print(outcome_table(outcome))
+    print(outcome_summary(outcome))
+    defaults = args.json is None and args.plots is None
+    json_path = Path(args.json) if args.json else (DEFAULT_RESULTS / "outcome.json" if defaults else None)
+    plots_dir = Path(args.plots) if args.plots else (DEFAULT_RESULTS if defaults else None)
+    if json_path is not None:
+        outcome.save_json(json_path)
+        print(f"outcome JSON: {json_path}")
+    if plots_dir is not None:
+        from aam_vcg_env.render import save_outcome_figures
+
+        for path in save_outcome_figures(outcome, plots_dir, agent=args.corridor_agent):
+            print(f"figure: {path}")
+    return 0 if outcome.ok else 1
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="aam-vcg", description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="run the mechanism once and print the per-agent table")
+    run.add_argument("--scenario", default="paper-nominal", help="scenario name or .json/.yaml file")
+    run.add_argument("--agents", type=int, default=None, help="number of agents (paper-scaling, paper-montecarlo)")
+    run.add_argument("--variant", default="P4", choices=planners.VARIANTS)
+    run.add_argument("--multipliers", default=None, help="report multipliers, e.g. 1,1,100 (default: the paper's)")
+    run.add_argument("--pivot", default="pipeline", choices=("pipeline", "best"))
+    run.add_argument("--unbounded-mixing", action="store_true", help="the paper's mu in [0, 1] (may be infeasible)")
+    run.add_argument("--qp-backend", default="piqp", choices=("piqp", "ipopt"))
+    run.add_argument("--corridor-agent", type=int, default=None, help="agent whose corridor is drawn")
+    run.add_argument("--json", default=None, help="write the outcome JSON here")
+    run.add_argument("--plots", default=None, help="write the figures into this folder")
+    run.set_defaults(handler=_run)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.handler(args)
+    except planners.ValidationError as exc:
+        print(f"aam-vcg: error: {exc}", file=sys.stderr)
+        return 2
+    except (OSError, RuntimeError) as exc:
+        print(f"aam-vcg: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    np.set_printoptions(precision=4)
+    raise SystemExit(main())

@@ -1,0 +1,57 @@
+"""Plain-text tables of an outcome (the CLI output and the ``ansi`` render mode)."""
+
+from __future__ import annotations
+
+import io
+
+from rich.console import Console
+from rich.table import Table
+
+import planners
+
+
+def _fmt(value: float) -> str:
+    return "-" if value != value else f"{value:,.1f}"  # NaN -> "-"
+
+
+def _multiplier(row) -> str:
+    q, r = float(row[0]), float(row[1])
+    return f"{q:g}" if q == r else f"{q:g}/{r:g}"
+
+
+def outcome_table(outcome: planners.Outcome) -> str:
+    """One row per agent: multiplier, true, reported and pivot cost, transfer, utility."""
+    table = Table(title=f"{outcome.problem.name} - {outcome.variant}", title_justify="left")
+    for col in ("agent", "multiplier", "true cost", "reported cost", "pivot cost", "transfer", "utility"):
+        table.add_column(col, justify="right")
+    for i in range(outcome.n_agents):
+        table.add_row(
+            str(i + 1),
+            _multiplier(outcome.multipliers[i]),
+            _fmt(outcome.true_cost[i]),
+            _fmt(outcome.reported_cost[i]),
+            _fmt(outcome.pivot_cost[i]),
+            _fmt(outcome.transfer[i]),
+            _fmt(outcome.utility[i]),
+        )
+    return _render(table)
+
+
+def outcome_summary(outcome: planners.Outcome) -> str:
+    """Social valuation, safety margins, central calls, time and status, one per line."""
+    lines = [
+        f"social valuation       {_fmt(outcome.social_valuation)}",
+        f"min separation         {outcome.min_separation:.4f} m (2r = {2 * outcome.problem.radius:g} m)",
+        f"min obstacle clearance {outcome.min_obstacle_clearance:.4f} m (r = {outcome.problem.radius:g} m)",
+        f"safe                   {outcome.safe}",
+        f"central calls          {outcome.central_calls}",
+        f"time                   {outcome.timings.get('total_s', float('nan')):.2f} s",
+        f"status                 {outcome.status.value}" + (f" ({outcome.message})" if outcome.message else ""),
+    ]
+    return "\n".join(lines)
+
+
+def _render(table: Table) -> str:
+    buffer = io.StringIO()
+    Console(file=buffer, width=110, force_terminal=False, color_system=None).print(table)
+    return buffer.getvalue().rstrip()

@@ -1,0 +1,34 @@
+"""The multistage VCG corridor-allocation mechanism (pure numpy + CasADi; no gym here).
+
+Main entry point: :func:`run` (``planners.run(problem, multipliers, variant="P4")``).
+"""
+
+from planners.errors import ValidationError
+from planners.mechanism import run
+from planners.options import VARIANTS, MechanismOptions
+from planners.outcome import SCHEMA, Outcome, check_outcome_identities
+from planners.problem import AgentSpec, Dynamics, Obstacle, Problem
+from planners.safety import SafetyReport, check_safety
+from planners.serialization import problem_from_dict, problem_to_dict
+from planners.solver_cache import SolverCache
+from planners.status import Status
+
+__all__ = [
+    "VARIANTS",
+    "SCHEMA",
+    "AgentSpec",
+    "Dynamics",
+    "MechanismOptions",
+    "Obstacle",
+    "Outcome",
+    "Problem",
+    "SafetyReport",
+    "SolverCache",
+    "Status",
+    "ValidationError",
+    "check_outcome_identities",
+    "check_safety",
+    "problem_from_dict",
+    "problem_to_dict",
+    "run",
+]

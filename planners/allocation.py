@@ -1,0 +1,249 @@
+"""The allocation pipeline: Stage 1, corridor allocation, reconciliation, final re-solve.
+
+Each stage is a function from plain data to plain data; :func:`allocate` chains them for a
+variant. Variants differ only in how the split ``mu*`` is chosen:
+
+- ``P2``: no corridors; the allocation is the Stage-1 trajectory.
+- ``P3``: ``mu* = 1/2`` for every pair and step.
+- ``P1``/``P4``: Stage 2 (each agent's corridor QP with its mixing variables), then pairwise
+  reconciliation ``mu*_ij = (mu_ij + 1 - mu_ji) / 2``.
+- ``P5``: one joint QP over all agents and one ``mu_ij`` per pair.
+Every variant but P2 then re-solves each agent's QP with ``mu*`` fixed: the allocation ``y*``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from planners.corridor_qp import CorridorData, CorridorShape
+from planners.cost import trajectory_cost
+from planners.halfspaces import Halfspaces, build_halfspaces, reconcile_mixing
+from planners.initial_guess import initial_guess
+from planners.joint_qp import JointShape
+from planners.options import MechanismOptions
+from planners.problem import Problem
+from planners.results import SolveRecord, Stage1Result, TrajectorySet
+from planners.safety import pairwise_min_distance
+from planners.solver_cache import SolverCache
+from planners.stage1 import CentralShape
+from planners.status import Status
+
+Weights = list[tuple[np.ndarray, np.ndarray, np.ndarray]]
+
+#: central calls per pipeline run, counted as the paper does (N = agents in that run)
+CALLS_PER_PIPELINE = {
+    "P1": lambda n: n + 2,
+    "P2": lambda n: 1,
+    "P3": lambda n: 2,
+    "P4": lambda n: n + 2,
+    "P5": lambda n: 3,
+}
+
+
+@dataclass(frozen=True, eq=False)
+class Allocation:
+    """The planner's allocation ``y*`` for one report profile, with what produced it."""
+
+    status: Status
+    message: str
+    trajectories: TrajectorySet | None
+    reported_cost: np.ndarray  # (N,), J_i(y*, theta~_i)
+    nominal: TrajectorySet | None = None
+    halfspaces: Halfspaces | None = None
+    mixing: np.ndarray | None = None  # (N, N, T+1), mu*
+    central_calls: int = 0
+    records: tuple[SolveRecord, ...] = ()
+    timings: dict = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return self.status is Status.OK
+
+
+# -- stages --------------------------------------------------------------------------------------
+def solve_stage1(
+    problem: Problem, weights: Weights, cache: SolverCache, guess: TrajectorySet | None = None
+) -> Stage1Result:
+    """Stage 1 from the documented deterministic guess (or the one given)."""
+    shape = CentralShape(problem.n_agents, problem.horizon, len(problem.obstacles), problem.dynamics.dt)
+    start = guess if guess is not None else TrajectorySet(*initial_guess(problem))
+    return cache.central(shape).solve(problem, weights, start)
+
+
+def _corridor_qp(problem: Problem, cache: SolverCache, backend: str):
+    shape = CorridorShape(problem.horizon, problem.n_agents - 1, len(problem.obstacles), problem.dynamics.dt, backend)
+    return cache.corridor(shape)
+
+
+def claim_mixing(
+    problem: Problem,
+    weights: Weights,
+    halfspaces: Halfspaces,
+    nominal: TrajectorySet,
+    options: MechanismOptions,
+    cache: SolverCache,
+) -> tuple[np.ndarray, list[SolveRecord]]:
+    """Stage 2: each agent's corridor QP over its own trajectory and ``mu_i.``.
+
+    Ties (``mu`` free where a row is slack) are broken by a penalty ``tie_break * mean(mu)``
+    on the cost scaled to one: each agent claims the least space that attains its optimum,
+    so two slack claims reconcile to the even split. Returns ``(N, N, T+1)`` claims.
+    """
+    n = problem.n_agents
+    low, high = halfspaces.mixing_bounds(options.bounded_mixing)
+    claimed = np.zeros_like(halfspaces.gap)
+    qp = _corridor_qp(problem, cache, options.qp_backend)
+    records = []
+    for a in range(n):
+        others = [b for b in range(n) if b != a]
+        plan = qp.solve(
+            "stage2",
+            problem.agents[a],
+            problem.dynamics,
+            weights[a],
+            CorridorData.for_agent(halfspaces, a),
+            low[a, others],
+            high[a, others],
+            nominal.states[a],
+            nominal.controls[a],
+            tie_break=options.tie_break,
+        )
+        claimed[a, others] = plan.mixing
+        records.append(plan.record)
+    return claimed, records
+
+
+def even_mixing(halfspaces: Halfspaces) -> np.ndarray:
+    """P3's fixed split ``mu_ij = 1/2``."""
+    n = halfspaces.n_agents
+    mixing = np.full_like(halfspaces.gap, 0.5)
+    mixing[np.arange(n), np.arange(n)] = 0.0
+    return mixing
+
+
+def solve_in_corridors(
+    stage: str,
+    problem: Problem,
+    weights: Weights,
+    halfspaces: Halfspaces,
+    mixing: np.ndarray,
+    guess: TrajectorySet,
+    options: MechanismOptions,
+    cache: SolverCache,
+) -> tuple[TrajectorySet, np.ndarray, list[SolveRecord]]:
+    """Each agent's corridor QP with ``mu*`` fixed (final re-solve or execution).
+
+    Returns the trajectories, each agent's cost under ``weights`` and the solver records.
+    """
+    n, T = problem.n_agents, problem.horizon
+    qp = _corridor_qp(problem, cache, options.qp_backend)
+    states, controls = np.zeros((n, T + 1, 4)), np.zeros((n, T, 2))
+    costs, records = np.zeros(n), []
+    for a in range(n):
+        others = [b for b in range(n) if b != a]
+        split = mixing[a, others]
+        plan = qp.solve(
+            stage,
+            problem.agents[a],
+            problem.dynamics,
+            weights[a],
+            CorridorData.for_agent(halfspaces, a),
+            split,
+            split,
+            guess.states[a],
+            guess.controls[a],
+        )
+        states[a], controls[a], costs[a] = plan.states, plan.controls, plan.cost
+        records.append(plan.record)
+    return TrajectorySet(states, controls), costs, records
+
+
+def costs_of(problem: Problem, weights: Weights, trajectories: TrajectorySet) -> np.ndarray:
+    """``J_i(y, weights_i)`` for every agent."""
+    return np.array(
+        [
+            trajectory_cost(trajectories.states[i], trajectories.controls[i], a.goal, *weights[i])
+            for i, a in enumerate(problem.agents)
+        ]
+    )
+
+
+# -- the pipeline --------------------------------------------------------------------------------
+def allocate(
+    problem: Problem,
+    weights: Weights,
+    variant: str,
+    options: MechanismOptions,
+    cache: SolverCache,
+    guess: TrajectorySet | None = None,
+) -> Allocation:
+    """Run the allocation pipeline of ``variant`` for reported ``weights``."""
+    n = problem.n_agents
+    calls = CALLS_PER_PIPELINE[variant](n)
+    timings: dict[str, float] = {}
+    records: list[SolveRecord] = []
+
+    def result(status: Status, message: str = "", **parts) -> Allocation:
+        parts.setdefault("reported_cost", np.full(n, np.nan))
+        parts.setdefault("trajectories", None)
+        return Allocation(status, message, central_calls=calls, records=tuple(records), timings=timings, **parts)
+
+    started = time.perf_counter()
+    stage1 = solve_stage1(problem, weights, cache, guess)
+    timings["stage1"] = time.perf_counter() - started
+    records.append(stage1.record)
+    nominal = stage1.trajectories
+    if not stage1.record.success:
+        return result(
+            Status.STAGE1_FAILED, f"Stage 1 did not converge ({stage1.record.return_status})", nominal=nominal
+        )
+    # corridors need d_ij >= 2 r_c at every step; Stage 1 keeps 2r + delta
+    gap = pairwise_min_distance(nominal.positions)
+    needed = 2 * problem.radius + problem.separation_margin / 2
+    if gap < needed:
+        msg = f"Stage-1 nominal separation {gap:.6g} m < {needed:.6g} m required to build corridors"
+        return result(Status.STAGE1_FAILED, msg, nominal=nominal)
+    if variant == "P2":
+        costs = costs_of(problem, weights, nominal)
+        return result(Status.OK, trajectories=nominal, reported_cost=costs, nominal=nominal)
+
+    halfspaces = build_halfspaces(problem, nominal.positions)
+    started = time.perf_counter()
+    if variant == "P3":
+        mixing = even_mixing(halfspaces)
+    elif variant == "P5":
+        shape = JointShape(n, problem.horizon, len(problem.obstacles), problem.dynamics.dt, options.qp_backend)
+        joint = cache.joint(shape).solve(
+            problem, weights, halfspaces, nominal, options.bounded_mixing, options.tie_break
+        )
+        records.append(joint.record)
+        if not joint.record.success:
+            msg = f"joint corridor QP failed ({joint.record.return_status})"
+            return result(Status.CORRIDOR_FAILED, msg, nominal=nominal, halfspaces=halfspaces)
+        mixing = joint.mixing
+    else:  # P1, P4
+        claimed, stage2_records = claim_mixing(problem, weights, halfspaces, nominal, options, cache)
+        records.extend(stage2_records)
+        failures = [r for r in stage2_records if not r.success]
+        if failures:
+            msg = f"Stage-2 corridor QP failed for {len(failures)} agent(s) ({failures[0].return_status})"
+            return result(Status.CORRIDOR_FAILED, msg, nominal=nominal, halfspaces=halfspaces)
+        mixing = reconcile_mixing(claimed)
+    timings["stage2"] = time.perf_counter() - started
+
+    started = time.perf_counter()
+    final, reported, final_records = solve_in_corridors(
+        "final", problem, weights, halfspaces, mixing, nominal, options, cache
+    )
+    timings["final"] = time.perf_counter() - started
+    records.extend(final_records)
+    infeasible = [a for a, r in enumerate(final_records) if not r.success]
+    if infeasible:
+        status_text = final_records[infeasible[0]].return_status
+        msg = f"final corridor re-solve failed for agent(s) {infeasible} ({status_text})"
+        return result(Status.FINAL_INFEASIBLE, msg, nominal=nominal, halfspaces=halfspaces, mixing=mixing)
+    parts = dict(nominal=nominal, halfspaces=halfspaces, mixing=mixing)
+    return result(Status.OK, trajectories=final, reported_cost=reported, **parts)

@@ -1,0 +1,192 @@
+"""The agent-level corridor QP, used in Stage 2, the final re-solve and the execution.
+
+For agent ``a`` with (reported or true) weights and mixing variables ``mu_ab,k``:
+
+    min  c J_a(X, U) + w sum_{b,k} mu_ab,k
+    s.t. x_{k+1} = A x_k + B u_k, bounds, x_0 = x0, x_{k>=L} = goal
+         n_ab,k' p_k - d_ab,k mu_ab,k <= s_ab,k - r_c      (pairwise rows, b != a)
+         m_ao,k' p_k >= m_ao,k' c_o + rho_o + r_c          (obstacle rows)
+         mu_lo <= mu_ab,k <= mu_hi
+
+``c`` scales the cost to order one; ``w`` is the Stage-2 tie-break (claim the least space that
+attains the optimum). In the final re-solve and the execution ``mu`` is fixed by ``mu_lo = mu_hi``
+and ``w = 0``. One solver per shape ``(T, n_others, n_obstacles, dt, backend)``; all data are
+parameters or bounds. Backends: PIQP (sparse interior point, default: about 8 ms for the nominal
+N = 3 agent QP) or IPOPT (the straightforward reference, about 65 ms).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from planners.bounds import trajectory_bounds
+from planners.cost import trajectory_cost
+from planners.halfspaces import Halfspaces
+from planners.layout import TrajectoryLayout
+from planners.problem import AgentSpec, Dynamics
+from planners.results import AgentPlan, SolveRecord
+from planners.symbolic import (
+    dynamics_rows,
+    flatten_weights,
+    select,
+    trajectory_cost_expr,
+    weight_parameters,
+    weight_symbols_flat,
+)
+
+QP_BACKENDS = ("piqp", "ipopt")
+_IPOPT_QP_OPTIONS = {
+    "ipopt.print_level": 0,
+    "ipopt.sb": "yes",
+    "ipopt.tol": 1e-9,
+    "ipopt.constr_viol_tol": 1e-9,
+    "ipopt.hessian_constant": "yes",
+    "ipopt.jac_c_constant": "yes",
+    "ipopt.jac_d_constant": "yes",
+    "ipopt.mu_strategy": "adaptive",
+    "ipopt.max_iter": 1000,
+    "print_time": False,
+}
+_QPSOL_OPTIONS = {
+    "piqp": {
+        "error_on_fail": False,
+        "print_time": False,
+        "piqp": {"verbose": False, "eps_abs": 1e-8, "eps_rel": 1e-9, "max_iter": 1000},
+    },
+}
+
+
+@dataclass(frozen=True)
+class CorridorShape:
+    horizon: int
+    n_others: int
+    n_obstacles: int
+    dt: float
+    backend: str = "piqp"
+
+
+@dataclass(frozen=True, eq=False)
+class CorridorData:
+    """Agent ``a``'s rows taken from a :class:`Halfspaces` library (the QP's parameters)."""
+
+    normal: np.ndarray  # (n_others, T+1, 2)
+    offset: np.ndarray  # (n_others, T+1), s_ab - r_c
+    gap: np.ndarray  # (n_others, T+1)
+    obstacle_normal: np.ndarray  # (n_obs, T+1, 2)
+    obstacle_offset: np.ndarray  # (n_obs, T+1)
+
+    @classmethod
+    def for_agent(cls, halfspaces: Halfspaces, agent: int) -> CorridorData:
+        others = [b for b in range(halfspaces.n_agents) if b != agent]
+        return cls(
+            normal=halfspaces.normal[agent, others],
+            offset=halfspaces.anchor[agent, others] - halfspaces.radius,
+            gap=halfspaces.gap[agent, others],
+            obstacle_normal=halfspaces.obstacle_normal[agent],
+            obstacle_offset=halfspaces.obstacle_offset[agent],
+        )
+
+
+class CorridorQP:
+    """The corridor QP of one shape, built once; :meth:`solve` per agent and stage."""
+
+    def __init__(self, shape: CorridorShape) -> None:
+        if shape.backend not in QP_BACKENDS:
+            raise ValueError(f"qp_backend: expected one of {QP_BACKENDS}, got {shape.backend!r}")
+        self.shape = shape
+        T, n_b, n_o = shape.horizon, shape.n_others, shape.n_obstacles
+        self.layout = TrajectoryLayout(1, T, extra_per_step=n_b)
+        z = ca.SX.sym("z", self.layout.size)
+        s_idx, u_idx, mu_idx = self.layout.state_index[0], self.layout.control_index[0], self.layout.extra_index
+        goal, Q, Qf, R = weight_parameters("agent")
+        normal = ca.SX.sym("normal", 2, n_b * (T + 1))
+        offset = ca.SX.sym("offset", n_b * (T + 1))
+        gap = ca.SX.sym("gap", n_b * (T + 1))
+        obs_normal = ca.SX.sym("obstacle_normal", 2, n_o * (T + 1))
+        obs_offset = ca.SX.sym("obstacle_offset", n_o * (T + 1))
+        tie_break = ca.SX.sym("tie_break")
+        cost_scale = ca.SX.sym("cost_scale")
+        params = ca.vertcat(
+            weight_symbols_flat(goal, Q, Qf, R),
+            ca.vec(normal),
+            offset,
+            gap,
+            ca.vec(obs_normal),
+            obs_offset,
+            tie_break,
+            cost_scale,
+        )
+        cost = trajectory_cost_expr(z, s_idx, u_idx, goal, Q, Qf, R)
+        mu_all = select(z, mu_idx)
+        objective = cost_scale * cost + tie_break * ca.sum1(mu_all) if n_b else cost_scale * cost
+
+        g = [dynamics_rows(z, s_idx, u_idx, Dynamics(dt=shape.dt))]
+        pair_rows, obstacle_rows = [], []
+        for k in range(T + 1):
+            p_k = select(z, s_idx[k, :2])
+            for b in range(n_b):
+                col = b * (T + 1) + k  # parameters are ordered [other b][step k]
+                pair_rows.append(ca.dot(normal[:, col], p_k) - gap[col] * z[int(mu_idx[k, b])] - offset[col])
+            for o in range(n_o):
+                col = o * (T + 1) + k
+                obstacle_rows.append(ca.dot(obs_normal[:, col], p_k) - obs_offset[col])
+        g += pair_rows + obstacle_rows
+        n_dyn = 4 * T
+        self._lbg = np.concatenate([np.zeros(n_dyn), np.full(len(pair_rows), -np.inf), np.zeros(len(obstacle_rows))])
+        self._ubg = np.concatenate([np.zeros(n_dyn), np.zeros(len(pair_rows)), np.full(len(obstacle_rows), np.inf)])
+        prob = {"x": z, "p": params, "f": objective, "g": ca.vertcat(*g)}
+        if shape.backend == "ipopt":
+            self._solver = ca.nlpsol("corridor_qp", "ipopt", prob, _IPOPT_QP_OPTIONS)
+        else:
+            self._solver = ca.qpsol("corridor_qp", shape.backend, prob, _QPSOL_OPTIONS[shape.backend])
+
+    def solve(
+        self,
+        stage: str,
+        agent: AgentSpec,
+        dynamics: Dynamics,
+        weights: tuple[np.ndarray, np.ndarray, np.ndarray],
+        rows: CorridorData,
+        mixing_low: np.ndarray,
+        mixing_high: np.ndarray,
+        guess_states: np.ndarray,
+        guess_controls: np.ndarray,
+        tie_break: float = 0.0,
+    ) -> AgentPlan:
+        """Solve for one agent. ``mixing_low/high``: ``(n_others, T+1)`` bounds on ``mu_a.``."""
+        T = self.shape.horizon
+        lbz, ubz = trajectory_bounds(self.layout, [agent], dynamics)
+        mu_idx = self.layout.extra_index
+        lbz[mu_idx] = mixing_low.T
+        ubz[mu_idx] = mixing_high.T
+        mu_guess = 0.5 * (mixing_low + mixing_high)
+        z0 = np.clip(self.layout.pack(guess_states[None], guess_controls[None], mu_guess.T), lbz, ubz)
+        nominal_cost = trajectory_cost(guess_states, guess_controls, agent.goal, *weights)
+        n_mu = max(mixing_low.size, 1)
+        params = np.concatenate(
+            [
+                flatten_weights(agent.goal, *weights),
+                rows.normal.reshape(-1, 2).T.ravel(order="F"),
+                rows.offset.ravel(),
+                rows.gap.ravel(),
+                rows.obstacle_normal.reshape(-1, 2).T.ravel(order="F"),
+                rows.obstacle_offset.ravel(),
+                [tie_break / n_mu, 1.0 / max(nominal_cost, 1.0)],
+            ]
+        )
+        started = time.perf_counter()
+        sol = self._solver(x0=z0, p=params, lbx=lbz, ubx=ubz, lbg=self._lbg, ubg=self._ubg)
+        seconds = time.perf_counter() - started
+        stats = self._solver.stats()
+        z = np.asarray(sol["x"]).ravel()
+        states, controls = self.layout.split(z)
+        mixing = self.layout.extras(z).T.reshape(self.shape.n_others, T + 1)
+        status = str(stats.get("return_status", "unknown"))
+        success = bool(stats.get("success", False)) and bool(np.all(np.isfinite(z)))
+        record = SolveRecord(stage, success, status, int(stats.get("iter_count", stats.get("iter", -1)) or -1), seconds)
+        cost = trajectory_cost(states[0], controls[0], agent.goal, *weights)
+        return AgentPlan(states[0], controls[0], mixing, cost, record)

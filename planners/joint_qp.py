@@ -1,0 +1,169 @@
+"""P5: joint corridor allocation, one convex QP over all agents and one ``mu_ij,k`` per pair.
+
+    min  c sum_i J_i(X_i, U_i; theta~_i) + w sum_{i<j,k} (mu_ij,k - 1/2)^2
+    s.t. dynamics, bounds, starts and landing for every agent
+         n_ij,k' p_i,k - d_ij,k mu_ij,k <= s_ij,k - r_c     (agent i's side of the split)
+         n_ij,k' p_j,k - d_ij,k mu_ij,k >= s_ij,k + r_c     (agent j's side)
+         obstacle rows of every agent;  r_c/d <= mu_ij,k <= 1 - r_c/d
+
+It is the social optimum over the corridors of this Stage 1, so its reported social cost is
+never above P4's (whose reconciled split is one feasible point). The tie-break ``w`` (tiny)
+prefers the even split where the optimum leaves ``mu`` free.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from itertools import combinations
+
+import casadi as ca
+import numpy as np
+
+from planners.bounds import trajectory_bounds
+from planners.corridor_qp import _IPOPT_QP_OPTIONS, _QPSOL_OPTIONS, QP_BACKENDS
+from planners.cost import trajectory_cost
+from planners.halfspaces import Halfspaces
+from planners.layout import TrajectoryLayout
+from planners.problem import Dynamics, Problem
+from planners.results import SolveRecord, TrajectorySet
+from planners.symbolic import (
+    dynamics_rows,
+    flatten_weights,
+    select,
+    trajectory_cost_expr,
+    weight_parameters,
+    weight_symbols_flat,
+)
+
+
+@dataclass(frozen=True)
+class JointShape:
+    n_agents: int
+    horizon: int
+    n_obstacles: int
+    dt: float
+    backend: str = "piqp"
+
+
+@dataclass(frozen=True, eq=False)
+class JointSolution:
+    trajectories: TrajectorySet
+    mixing: np.ndarray  # (N, N, T+1), consistent split
+    record: SolveRecord
+
+
+class JointCorridorQP:
+    """The P5 joint QP for one shape, built once."""
+
+    def __init__(self, shape: JointShape) -> None:
+        if shape.backend not in QP_BACKENDS:
+            raise ValueError(f"qp_backend: expected one of {QP_BACKENDS}, got {shape.backend!r}")
+        self.shape = shape
+        n, T, n_o = shape.n_agents, shape.horizon, shape.n_obstacles
+        self.pairs = list(combinations(range(n), 2))
+        n_p = len(self.pairs)
+        self.layout = TrajectoryLayout(n, T, extra_per_step=n_p)
+        z = ca.SX.sym("z", self.layout.size)
+        s_idx, u_idx, mu_idx = self.layout.state_index, self.layout.control_index, self.layout.extra_index
+        weights, cost = [], 0
+        for i in range(n):
+            goal, Q, Qf, R = weight_parameters(f"a{i}")
+            weights.append(weight_symbols_flat(goal, Q, Qf, R))
+            cost += trajectory_cost_expr(z, s_idx[i], u_idx[i], goal, Q, Qf, R)
+        normal = ca.SX.sym("normal", 2, n_p * (T + 1))
+        anchor = ca.SX.sym("anchor", n_p * (T + 1))  # s_ij = n_ij' p_i (nominal)
+        gap = ca.SX.sym("gap", n_p * (T + 1))
+        obs_normal = ca.SX.sym("obstacle_normal", 2, n * n_o * (T + 1))
+        obs_offset = ca.SX.sym("obstacle_offset", n * n_o * (T + 1))
+        radius = ca.SX.sym("corridor_radius")
+        tie_break = ca.SX.sym("tie_break")
+        cost_scale = ca.SX.sym("cost_scale")
+        params = ca.vertcat(
+            *weights, ca.vec(normal), anchor, gap, ca.vec(obs_normal), obs_offset, radius, tie_break, cost_scale
+        )
+        mu_all = select(z, mu_idx)
+        objective = cost_scale * cost + (tie_break * ca.sumsqr(mu_all - 0.5) if n_p else 0)
+
+        g = [dynamics_rows(z, s_idx[i], u_idx[i], Dynamics(dt=shape.dt)) for i in range(n)]
+        lbg = [np.zeros(4 * T * n)]
+        ubg = [np.zeros(4 * T * n)]
+        rows, lo, hi = [], [], []
+        for k in range(T + 1):
+            for q, (i, j) in enumerate(self.pairs):
+                col = q * (T + 1) + k
+                mu = z[int(mu_idx[k, q])]
+                split = anchor[col] + gap[col] * mu
+                rows.append(ca.dot(normal[:, col], select(z, s_idx[i, k, :2])) - split + radius)  # <= 0
+                lo.append(-np.inf)
+                hi.append(0.0)
+                rows.append(ca.dot(normal[:, col], select(z, s_idx[j, k, :2])) - split - radius)  # >= 0
+                lo.append(0.0)
+                hi.append(np.inf)
+            for i in range(n):
+                for o in range(n_o):
+                    col = (i * n_o + o) * (T + 1) + k
+                    rows.append(ca.dot(obs_normal[:, col], select(z, s_idx[i, k, :2])) - obs_offset[col])
+                    lo.append(0.0)
+                    hi.append(np.inf)
+        g += rows
+        self._lbg = np.concatenate(lbg + [np.array(lo)])
+        self._ubg = np.concatenate(ubg + [np.array(hi)])
+        prob = {"x": z, "p": params, "f": objective, "g": ca.vertcat(*g)}
+        if shape.backend == "ipopt":
+            self._solver = ca.nlpsol("joint_qp", "ipopt", prob, _IPOPT_QP_OPTIONS)
+        else:
+            self._solver = ca.qpsol("joint_qp", shape.backend, prob, _QPSOL_OPTIONS[shape.backend])
+
+    def solve(
+        self,
+        problem: Problem,
+        weights: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
+        halfspaces: Halfspaces,
+        nominal: TrajectorySet,
+        bounded: bool = True,
+        tie_break: float = 1e-6,
+    ) -> JointSolution:
+        T = self.shape.horizon
+        lbz, ubz = trajectory_bounds(self.layout, problem.agents, problem.dynamics)
+        low, high = halfspaces.mixing_bounds(bounded)
+        mu_idx = self.layout.extra_index
+        for q, (i, j) in enumerate(self.pairs):
+            lbz[mu_idx[:, q]] = low[i, j]
+            ubz[mu_idx[:, q]] = high[i, j]
+        mu_guess = np.stack([0.5 * (low[i, j] + high[i, j]) for i, j in self.pairs], axis=1) if self.pairs else None
+        z0 = np.clip(self.layout.pack(nominal.states, nominal.controls, mu_guess), lbz, ubz)
+        nominal_cost = sum(
+            trajectory_cost(nominal.states[i], nominal.controls[i], a.goal, *weights[i])
+            for i, a in enumerate(problem.agents)
+        )
+        pick = (lambda arr: np.stack([arr[i, j] for i, j in self.pairs])) if self.pairs else None
+        n_mu = max(len(self.pairs) * (T + 1), 1)
+        params = np.concatenate(
+            [
+                *[flatten_weights(a.goal, *weights[i]) for i, a in enumerate(problem.agents)],
+                pick(halfspaces.normal).reshape(-1, 2).T.ravel(order="F") if self.pairs else [],
+                pick(halfspaces.anchor).ravel() if self.pairs else [],
+                pick(halfspaces.gap).ravel() if self.pairs else [],
+                halfspaces.obstacle_normal.reshape(-1, 2).T.ravel(order="F"),
+                halfspaces.obstacle_offset.ravel(),
+                [halfspaces.radius, tie_break / n_mu, 1.0 / max(nominal_cost, 1.0)],
+            ]
+        )
+        started = time.perf_counter()
+        sol = self._solver(x0=z0, p=params, lbx=lbz, ubx=ubz, lbg=self._lbg, ubg=self._ubg)
+        seconds = time.perf_counter() - started
+        stats = self._solver.stats()
+        z = np.asarray(sol["x"]).ravel()
+        states, controls = self.layout.split(z)
+        n = self.shape.n_agents
+        mixing = np.zeros((n, n, T + 1))
+        extras = self.layout.extras(z)
+        for q, (i, j) in enumerate(self.pairs):
+            mixing[i, j] = extras[:, q]
+            mixing[j, i] = 1.0 - extras[:, q]
+        success = bool(stats.get("success", False)) and bool(np.all(np.isfinite(z)))
+        record = SolveRecord(
+            "joint", success, str(stats.get("return_status", "unknown")), int(stats.get("iter_count", -1)), seconds
+        )
+        return JointSolution(TrajectorySet(states, controls), mixing, record)

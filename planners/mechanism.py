@@ -1,0 +1,157 @@
+"""``planners.run``: reports in, allocation, transfers, execution and safety check out."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from planners.allocation import Allocation, allocate, costs_of, solve_in_corridors
+from planners.errors import ValidationError
+from planners.options import VARIANTS, MechanismOptions
+from planners.outcome import Outcome
+from planners.problem import Problem, as_report_multipliers, reported_weights
+from planners.results import TrajectorySet
+from planners.safety import check_safety
+from planners.solver_cache import SolverCache, default_cache
+from planners.status import Status
+from planners.transfers import clarke_pivot_transfers
+
+
+def run(
+    problem: Problem,
+    multipliers,
+    variant: str = "P4",
+    *,
+    cache: SolverCache | None = None,
+    **options,
+) -> Outcome:
+    """Run the multistage VCG mechanism and the decentralized execution.
+
+    Args:
+        problem: the landing scenario (true types inside).
+        multipliers: report multipliers, ``(N,)`` (agent ``i`` reports ``lambda_i theta_i``) or
+            ``(N, 2)`` per-term ``(lambda_Q, lambda_R)``.
+        variant: one of :data:`planners.VARIANTS`.
+        cache: solver cache (built solvers are reused across runs); a process-wide one if None.
+        **options: fields of :class:`planners.MechanismOptions`.
+
+    Returns:
+        An :class:`Outcome`; a solver failure is its ``status``, never an exception.
+    """
+    if not isinstance(problem, Problem):
+        raise ValidationError("problem", f"expected a planners.Problem, got {type(problem).__name__}")
+    if variant not in VARIANTS:
+        raise ValidationError("variant", f"expected one of {VARIANTS}, got {variant!r}")
+    unknown = set(options) - set(MechanismOptions.__dataclass_fields__)
+    if unknown:
+        raise ValidationError(
+            sorted(unknown)[0], f"unknown option (known: {sorted(MechanismOptions.__dataclass_fields__)})"
+        )
+    opts = MechanismOptions(**options)
+    lam = as_report_multipliers(multipliers, problem.n_agents)
+    cache = cache if cache is not None else default_cache()
+    started = time.perf_counter()
+
+    true_weights = [(a.Q, a.Qf, a.R) for a in problem.agents]
+    reported = [reported_weights(a, lam[i]) for i, a in enumerate(problem.agents)]
+    allocation = allocate(problem, reported, variant, opts, cache)
+    timings = {f"{k}_s": v for k, v in allocation.timings.items()}
+    n = problem.n_agents
+    if not allocation.ok:
+        return _failed_outcome(problem, variant, lam, allocation, timings, started)
+
+    if variant == "P1":
+        pivot, transfer, source = np.full(n, np.nan), np.zeros(n), ()
+        calls, status, messages, records = allocation.central_calls, Status.OK, [], ()
+    else:
+        tr = clarke_pivot_transfers(problem, reported, allocation, variant, opts, cache)
+        pivot, transfer, source = tr.pivot_cost, tr.transfer, tr.pivot_source
+        calls, status, messages, records = (
+            allocation.central_calls + tr.central_calls,
+            tr.status,
+            list(tr.messages),
+            tr.records,
+        )
+        timings["pivot_s"] = tr.seconds
+
+    exec_started = time.perf_counter()
+    if variant == "P2":  # no corridor: agents fly the Stage-1 reference
+        executed, exec_records = allocation.trajectories, []
+    else:
+        executed, _, exec_records = solve_in_corridors(
+            "execution", problem, true_weights, allocation.halfspaces, allocation.mixing,
+            allocation.trajectories, opts, cache,
+        )  # fmt: skip
+    timings["execution_s"] = time.perf_counter() - exec_started
+    failed_exec = [a for a, r in enumerate(exec_records) if not r.success]
+    if failed_exec:
+        status = Status.EXECUTION_FAILED
+        messages.append(f"execution QP failed for agent(s) {failed_exec}")
+        executed = TrajectorySet(np.full_like(executed.states, np.nan), np.full_like(executed.controls, np.nan))
+
+    safety = check_safety(problem, executed.states, executed.controls)
+    if not safety.safe and status in (Status.OK, Status.PIVOT_FAILED):
+        status = Status.UNSAFE
+        messages.append("; ".join(safety.violations))
+    true_cost = costs_of(problem, true_weights, executed)
+    timings["total_s"] = time.perf_counter() - started
+    return Outcome(
+        problem=problem,
+        variant=variant,
+        multipliers=lam,
+        states=executed.states,
+        controls=executed.controls,
+        true_cost=true_cost,
+        reported_cost=allocation.reported_cost,
+        pivot_cost=pivot,
+        transfer=transfer,
+        utility=-true_cost - transfer,
+        social_valuation=float(-np.sum(true_cost)),
+        min_separation=safety.min_separation,
+        min_obstacle_clearance=safety.min_obstacle_clearance,
+        safe=safety.safe,
+        central_calls=calls,
+        status=status,
+        message="; ".join(messages),
+        timings=timings,
+        pivot_source=tuple(source),
+        safety=safety,
+        allocation=allocation,
+        solver_records=allocation.records + tuple(records) + tuple(exec_records),
+    )
+
+
+def _failed_outcome(
+    problem: Problem, variant: str, lam: np.ndarray, allocation: Allocation, timings: dict, started: float
+) -> Outcome:
+    """No allocation: NaN trajectories and numbers, ``safe = False``, the failure as status."""
+    n, T = problem.n_agents, problem.horizon
+    nan = np.full(n, np.nan)
+    states, controls = np.full((n, T + 1, 4), np.nan), np.full((n, T, 2), np.nan)
+    safety = check_safety(problem, states, controls)
+    timings["total_s"] = time.perf_counter() - started
+    return Outcome(
+        problem=problem,
+        variant=variant,
+        multipliers=lam,
+        states=states,
+        controls=controls,
+        true_cost=nan,
+        reported_cost=allocation.reported_cost,
+        pivot_cost=nan,
+        transfer=nan,
+        utility=nan,
+        social_valuation=float("nan"),
+        min_separation=float("nan"),
+        min_obstacle_clearance=float("nan"),
+        safe=False,
+        central_calls=allocation.central_calls,
+        status=allocation.status,
+        message=allocation.message,
+        timings=timings,
+        pivot_source=(),
+        safety=safety,
+        allocation=allocation,
+        solver_records=allocation.records,
+    )

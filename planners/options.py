@@ -1,0 +1,48 @@
+"""Mechanism options, validated up front."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from planners.corridor_qp import QP_BACKENDS
+from planners.errors import ValidationError
+
+VARIANTS = ("P1", "P2", "P3", "P4", "P5")
+PIVOT_MODES = ("pipeline", "best")
+LOO_GUESSES = ("cold", "allocation")
+
+
+@dataclass(frozen=True)
+class MechanismOptions:
+    """Options of :func:`planners.run`.
+
+    Attributes:
+        bounded_mixing: bound ``mu_ij`` to ``[r_c/d, 1 - r_c/d]`` (our feasibility fix) instead
+            of the paper's ``[0, 1]``.
+        pivot: ``"pipeline"`` (the paper's: the leave-one-out pipeline's reported cost) or
+            ``"best"`` (the lower of that and the others' reported cost in ``y*``; ``t_i >= 0``).
+        loo_guess: initial guess of leave-one-out Stage 1: ``"cold"`` (the documented guess of
+            the reduced problem; the pivot then depends on the others' reports only, as VCG
+            needs) or ``"allocation"`` (``y*`` without agent ``i``: faster, fewer bad local optima,
+            but the pivot may then depend on agent ``i``'s own report).
+        qp_backend: ``"piqp"`` (default) or ``"ipopt"`` for every corridor QP.
+        tie_break: weight of the Stage-2 / P5 tie-break relative to the scaled cost.
+    """
+
+    bounded_mixing: bool = True
+    pivot: str = "pipeline"
+    loo_guess: str = "cold"
+    qp_backend: str = "piqp"
+    tie_break: float = 1e-6
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.bounded_mixing, bool):
+            raise ValidationError("bounded_mixing", f"must be True or False, got {self.bounded_mixing!r}")
+        if self.pivot not in PIVOT_MODES:
+            raise ValidationError("pivot", f"expected one of {PIVOT_MODES}, got {self.pivot!r}")
+        if self.loo_guess not in LOO_GUESSES:
+            raise ValidationError("loo_guess", f"expected one of {LOO_GUESSES}, got {self.loo_guess!r}")
+        if self.qp_backend not in QP_BACKENDS:
+            raise ValidationError("qp_backend", f"expected one of {QP_BACKENDS}, got {self.qp_backend!r}")
+        if not (self.tie_break >= 0):
+            raise ValidationError("tie_break", f"must be >= 0, got {self.tie_break!r}")

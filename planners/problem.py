@@ -1,0 +1,254 @@
+"""Problem data: agents, airspace and dynamics as frozen, validated dataclasses.
+
+Every field is checked when the object is built, so a bad scenario fails early with a
+:class:`ValidationError` naming the field (``agents[2].goal``) and the reason.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from planners.errors import ValidationError
+
+STATE_DIM = 4  # x = [px, py, vx, vy]
+CONTROL_DIM = 2  # u = [ax, ay]
+
+
+def _frozen_array(value, name: str, shape: tuple[int, ...]) -> np.ndarray:
+    """A read-only float copy of ``value`` with the given shape, or a ValidationError."""
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValidationError(name, f"not numeric ({exc})") from None
+    if arr.shape != shape:
+        raise ValidationError(name, f"expected shape {shape}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValidationError(name, "contains NaN or infinite entries")
+    arr.setflags(write=False)
+    return arr
+
+
+def _check_psd(matrix: np.ndarray, name: str) -> None:
+    if not np.allclose(matrix, matrix.T, rtol=1e-9, atol=1e-12):
+        raise ValidationError(name, "must be symmetric")
+    eig_min = float(np.linalg.eigvalsh(matrix).min())
+    scale = max(1.0, float(np.abs(matrix).max()))
+    if eig_min < -1e-9 * scale:
+        raise ValidationError(name, f"must be positive semidefinite (smallest eigenvalue {eig_min:.3g})")
+
+
+@dataclass(frozen=True, eq=False)
+class Dynamics:
+    """Planar double integrator, exact zero-order hold: ``x+ = A x + B u``.
+
+    ``A = [[I, dt I], [0, I]]``, ``B = [[dt^2/2 I], [dt I]]``; bounds are componentwise:
+    ``|vx|, |vy| <= v_max`` and ``|ax|, |ay| <= u_max``.
+    """
+
+    dt: float = 0.1
+    v_max: float = 10.5
+    u_max: float = 22.5
+
+    def __post_init__(self) -> None:
+        for name in ("dt", "v_max", "u_max"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float, np.floating, np.integer)) or not np.isfinite(value) or value <= 0:
+                raise ValidationError(name, f"must be a positive finite number, got {value!r}")
+            object.__setattr__(self, name, float(value))
+
+    @property
+    def A(self) -> np.ndarray:
+        eye, dt = np.eye(2), self.dt
+        return np.block([[eye, dt * eye], [np.zeros((2, 2)), eye]])
+
+    @property
+    def B(self) -> np.ndarray:
+        eye, dt = np.eye(2), self.dt
+        return np.vstack([0.5 * dt**2 * eye, dt * eye])
+
+
+@dataclass(frozen=True, eq=False)
+class Obstacle:
+    """A static disc ``(c, rho)``; an agent of radius r must keep ``||p - c|| >= rho + r``."""
+
+    center: np.ndarray
+    radius: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "center", _frozen_array(self.center, "obstacle.center", (2,)))
+        if not np.isfinite(self.radius) or self.radius <= 0:
+            raise ValidationError("obstacle.radius", f"must be positive, got {self.radius!r}")
+        object.__setattr__(self, "radius", float(self.radius))
+
+
+@dataclass(frozen=True, eq=False)
+class AgentSpec:
+    """One aircraft: start ``x0``, goal state, landing step ``L_i`` and true type ``theta_i``.
+
+    ``theta_i = (Q_i, Qf_i, R_i)``; the goal must be a rest state (zero velocity), since the
+    agent holds it for every step ``k >= L_i``.
+    """
+
+    x0: np.ndarray
+    goal: np.ndarray
+    landing_step: int
+    Q: np.ndarray
+    Qf: np.ndarray
+    R: np.ndarray
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "x0", _frozen_array(self.x0, "x0", (STATE_DIM,)))
+        object.__setattr__(self, "goal", _frozen_array(self.goal, "goal", (STATE_DIM,)))
+        object.__setattr__(self, "Q", _frozen_array(self.Q, "Q", (STATE_DIM, STATE_DIM)))
+        object.__setattr__(self, "Qf", _frozen_array(self.Qf, "Qf", (STATE_DIM, STATE_DIM)))
+        object.__setattr__(self, "R", _frozen_array(self.R, "R", (CONTROL_DIM, CONTROL_DIM)))
+        for name in ("Q", "Qf", "R"):
+            _check_psd(getattr(self, name), name)
+        step = self.landing_step
+        if isinstance(step, bool) or not isinstance(step, (int, np.integer)) or step < 1:
+            raise ValidationError("landing_step", f"must be an integer >= 1, got {step!r}")
+        object.__setattr__(self, "landing_step", int(step))
+        if np.any(self.goal[2:] != 0.0):
+            raise ValidationError("goal", "velocity part must be zero (the agent rests at its goal)")
+
+
+@dataclass(frozen=True, eq=False)
+class Problem:
+    """A landing-coordination instance.
+
+    Attributes:
+        agents: the aircraft, in index order ``i = 0..N-1``.
+        dynamics: shared dynamics and bounds.
+        radius: agent disc radius ``r``; pairwise safety is ``||p_i - p_j|| >= 2r``.
+        obstacles: static discs (the tunnel walls).
+        separation_margin: ``delta``, extra distance Stage 1 keeps so that the nominal
+            positions satisfy ``d_ij >= 2r`` strictly after solver tolerance.
+        name: a label carried into outcomes.
+    """
+
+    agents: tuple[AgentSpec, ...]
+    dynamics: Dynamics = field(default_factory=Dynamics)
+    radius: float = 0.3
+    obstacles: tuple[Obstacle, ...] = ()
+    separation_margin: float = 1e-3
+    name: str = "custom"
+    horizon_steps: int | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "agents", tuple(self.agents))
+        object.__setattr__(self, "obstacles", tuple(self.obstacles))
+        if len(self.agents) < 1:
+            raise ValidationError("agents", "at least one agent is required")
+        if not np.isfinite(self.radius) or self.radius <= 0:
+            raise ValidationError("radius", f"must be positive, got {self.radius!r}")
+        if not np.isfinite(self.separation_margin) or self.separation_margin < 0:
+            raise ValidationError("separation_margin", f"must be >= 0, got {self.separation_margin!r}")
+        object.__setattr__(self, "radius", float(self.radius))
+        object.__setattr__(self, "separation_margin", float(self.separation_margin))
+        if self.horizon_steps is not None:
+            latest = max(getattr(a, "landing_step", 0) for a in self.agents)
+            if not isinstance(self.horizon_steps, (int, np.integer)) or self.horizon_steps < latest:
+                raise ValidationError(
+                    "horizon_steps",
+                    f"must be an integer >= the latest landing step {latest}, got {self.horizon_steps!r}",
+                )
+            object.__setattr__(self, "horizon_steps", int(self.horizon_steps))
+        for i, agent in enumerate(self.agents):
+            if not isinstance(agent, AgentSpec):
+                raise ValidationError(f"agents[{i}]", f"must be an AgentSpec, got {type(agent).__name__}")
+            self._check_agent(i, agent)
+        self._check_pairs()
+
+    # -- validation ---------------------------------------------------------------------------
+    def _check_agent(self, i: int, agent: AgentSpec) -> None:
+        dyn, r, delta = self.dynamics, self.radius, self.separation_margin
+        if np.any(np.abs(agent.x0[2:]) > dyn.v_max):
+            raise ValidationError(f"agents[{i}].x0", f"start velocity exceeds v_max = {dyn.v_max}")
+        for j, obs in enumerate(self.obstacles):
+            for label, point in (("x0", agent.x0[:2]), ("goal", agent.goal[:2])):
+                gap = float(np.linalg.norm(point - obs.center)) - obs.radius - r
+                if gap < delta:
+                    raise ValidationError(
+                        f"agents[{i}].{label}",
+                        f"position {point.tolist()} is inside obstacles[{j}] inflated by the agent "
+                        f"radius (clearance {gap:.3g} m < margin {delta:g} m)",
+                    )
+        travel = np.abs(agent.goal[:2] - agent.x0[:2])
+        reach = dyn.v_max * agent.landing_step * dyn.dt
+        if np.any(travel > reach):
+            raise ValidationError(
+                f"agents[{i}].landing_step",
+                f"landing at step {agent.landing_step} ({agent.landing_step * dyn.dt:g} s) needs a "
+                f"speed of {travel.max() / (agent.landing_step * dyn.dt):.3g} m/s > v_max = {dyn.v_max}",
+            )
+
+    def _check_pairs(self) -> None:
+        min_gap = 2 * self.radius + self.separation_margin
+        for i in range(self.n_agents):
+            for j in range(i + 1, self.n_agents):
+                for label in ("x0", "goal"):
+                    pi = getattr(self.agents[i], label)[:2]
+                    pj = getattr(self.agents[j], label)[:2]
+                    dist = float(np.linalg.norm(pi - pj))
+                    if dist < min_gap:
+                        raise ValidationError(
+                            f"agents[{i}].{label}",
+                            f"overlaps agents[{j}].{label}: distance {dist:.3g} m < "
+                            f"2*radius + separation_margin = {min_gap:.3g} m",
+                        )
+
+    # -- derived quantities -------------------------------------------------------------------
+    @property
+    def n_agents(self) -> int:
+        return len(self.agents)
+
+    @property
+    def horizon(self) -> int:
+        """Common horizon ``T = max_i L_i`` (or the pinned ``horizon_steps``)."""
+        latest = max(a.landing_step for a in self.agents)
+        return latest if self.horizon_steps is None else self.horizon_steps
+
+    def without(self, i: int) -> Problem:
+        """The leave-one-out problem with agent ``i`` removed.
+
+        The horizon stays the full problem's ``T`` (DESIGN section 3): the removed agent may
+        have been the one landing last.
+        """
+        return replace(
+            self,
+            agents=tuple(a for j, a in enumerate(self.agents) if j != i),
+            name=f"{self.name}-without-{i}",
+            horizon_steps=self.horizon,
+        )
+
+
+def as_report_multipliers(multipliers, n_agents: int) -> np.ndarray:
+    """Validate report multipliers: shape ``(N,)`` (scalar report ``lambda_i``) or ``(N, 2)``
+    (per-term report ``(lambda_Q, lambda_R)``; ``lambda_Q`` scales ``Q`` and ``Qf``).
+
+    Returns an ``(N, 2)`` array of ``(lambda_Q, lambda_R)``.
+    """
+    try:
+        lam = np.array(multipliers, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValidationError("multipliers", f"not numeric ({exc})") from None
+    if lam.ndim == 1:
+        if lam.shape[0] != n_agents:
+            raise ValidationError("multipliers", f"expected {n_agents} values (one per agent), got {lam.shape[0]}")
+        lam = np.repeat(lam[:, None], 2, axis=1)
+    elif lam.shape != (n_agents, 2):
+        raise ValidationError("multipliers", f"expected shape ({n_agents},) or ({n_agents}, 2), got {lam.shape}")
+    if not np.all(np.isfinite(lam)):
+        raise ValidationError("multipliers", "contains NaN or infinite values")
+    if np.any(lam <= 0):
+        raise ValidationError("multipliers", f"must be positive, got {lam[lam <= 0].tolist()}")
+    return lam
+
+
+def reported_weights(agent: AgentSpec, multiplier: Sequence[float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``theta~_i = (lambda_Q Q, lambda_Q Qf, lambda_R R)``."""
+    lam_q, lam_r = float(multiplier[0]), float(multiplier[1])
+    return lam_q * agent.Q, lam_q * agent.Qf, lam_r * agent.R

@@ -1,0 +1,93 @@
+"""Problems to and from plain dictionaries (the ``scenario`` block of the outcome JSON)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from planners.errors import ValidationError
+from planners.problem import AgentSpec, Dynamics, Obstacle, Problem
+
+
+def problem_to_dict(problem: Problem) -> dict[str, Any]:
+    """Everything needed to rebuild ``problem``, as JSON-ready lists and numbers."""
+    return {
+        "name": problem.name,
+        "dt": problem.dynamics.dt,
+        "radius": problem.radius,
+        "v_max": problem.dynamics.v_max,
+        "u_max": problem.dynamics.u_max,
+        "separation_margin": problem.separation_margin,
+        "obstacles": [{"center": o.center.tolist(), "radius": o.radius} for o in problem.obstacles],
+        "agents": [
+            {
+                "x0": a.x0.tolist(),
+                "goal": a.goal.tolist(),
+                "landing_step": a.landing_step,
+                "Q": a.Q.tolist(),
+                "Qf": a.Qf.tolist(),
+                "R": a.R.tolist(),
+            }
+            for a in problem.agents
+        ],
+        "horizon_steps": problem.horizon_steps,
+    }
+
+
+def _field(data: Mapping, key: str, where: str):
+    if key not in data:
+        raise ValidationError(f"{where}{key}", "missing")
+    return data[key]
+
+
+def _matrix(value, name: str) -> np.ndarray:
+    """Accept a full matrix or a list of diagonal entries."""
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 1:
+        return np.diag(arr)
+    return arr
+
+
+def problem_from_dict(data: Mapping[str, Any]) -> Problem:
+    """Rebuild a :class:`Problem`; errors name the field (``agents[1].Q``)."""
+    if not isinstance(data, Mapping):
+        raise ValidationError("scenario", f"expected a mapping, got {type(data).__name__}")
+    agents = []
+    for i, spec in enumerate(_field(data, "agents", "")):
+        where = f"agents[{i}]."
+        try:
+            agents.append(
+                AgentSpec(
+                    x0=_field(spec, "x0", where),
+                    goal=_field(spec, "goal", where),
+                    landing_step=_field(spec, "landing_step", where),
+                    Q=_matrix(_field(spec, "Q", where), "Q"),
+                    Qf=_matrix(spec.get("Qf", spec.get("Q")), "Qf"),
+                    R=_matrix(_field(spec, "R", where), "R"),
+                )
+            )
+        except ValidationError as exc:
+            if exc.field.startswith("agents["):
+                raise
+            raise ValidationError(f"agents[{i}].{exc.field}", exc.reason) from None
+    obstacles = []
+    for j, obs in enumerate(data.get("obstacles", [])):
+        try:
+            obstacles.append(
+                Obstacle(
+                    center=_field(obs, "center", f"obstacles[{j}]."), radius=_field(obs, "radius", f"obstacles[{j}].")
+                )
+            )
+        except ValidationError as exc:
+            raise ValidationError(f"obstacles[{j}].{exc.field.split('.')[-1]}", exc.reason) from None
+    return Problem(
+        agents=tuple(agents),
+        dynamics=Dynamics(dt=data.get("dt", 0.1), v_max=data.get("v_max", 10.5), u_max=data.get("u_max", 22.5)),
+        radius=data.get("radius", 0.3),
+        obstacles=tuple(obstacles),
+        separation_margin=data.get("separation_margin", 1e-3),
+        name=str(data.get("name", "custom")),
+        horizon_steps=data.get("horizon_steps"),
+    )

@@ -1,0 +1,132 @@
+"""Stage 1: the central trajectory NLP over all agents (CasADi + IPOPT).
+
+    min  sum_i J_i(X_i, U_i; theta~_i)
+    s.t. x_{i,k+1} = A x_{i,k} + B u_{i,k}, bounds, x_{i,0} = x0_i, x_{i,k>=L_i} = goal_i
+         ||p_{i,k} - p_{j,k}||^2 >= (2r + delta)^2          (pairs i < j, k = 1..T)
+         ||p_{i,k} - c_o||^2     >= (rho_o + r + delta)^2   (obstacles o, k = 1..T)
+
+The solver is built once per shape ``(N, T, n_obstacles, dt)`` and reused: weights, goals
+and obstacle data are parameters; starts, landing and limits are variable bounds.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from planners.bounds import trajectory_bounds
+from planners.cost import trajectory_cost
+from planners.layout import TrajectoryLayout
+from planners.problem import Dynamics, Problem
+from planners.results import SolveRecord, Stage1Result, TrajectorySet
+from planners.symbolic import (
+    dynamics_rows,
+    flatten_weights,
+    select,
+    trajectory_cost_expr,
+    weight_parameters,
+    weight_symbols_flat,
+)
+
+IPOPT_OPTIONS = {
+    "ipopt.print_level": 0,
+    "ipopt.sb": "yes",
+    "ipopt.tol": 1e-8,
+    "ipopt.constr_viol_tol": 1e-8,
+    "ipopt.max_iter": 3000,
+    "ipopt.mu_strategy": "adaptive",
+    "print_time": False,
+}
+ACCEPTED_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
+
+@dataclass(frozen=True)
+class CentralShape:
+    n_agents: int
+    horizon: int
+    n_obstacles: int
+    dt: float
+
+
+class CentralNLP:
+    """The Stage-1 NLP for one shape, built once; call :meth:`solve` per problem."""
+
+    def __init__(self, shape: CentralShape, ipopt_options: dict | None = None) -> None:
+        self.shape = shape
+        n, T = shape.n_agents, shape.horizon
+        self.layout = TrajectoryLayout(n, T)
+        z = ca.SX.sym("z", self.layout.size)
+        s_idx, u_idx = self.layout.state_index, self.layout.control_index
+        dyn = Dynamics(dt=shape.dt)
+
+        weights, cost = [], 0
+        for i in range(n):
+            goal, Q, Qf, R = weight_parameters(f"a{i}")
+            weights.append(weight_symbols_flat(goal, Q, Qf, R))
+            cost += trajectory_cost_expr(z, s_idx[i], u_idx[i], goal, Q, Qf, R)
+        centers = ca.SX.sym("obstacle_centers", 2, shape.n_obstacles)
+        clearances = ca.SX.sym("obstacle_clearances", shape.n_obstacles)  # rho + r + delta
+        pair_distance = ca.SX.sym("pair_distance")  # 2r + delta
+        cost_scale = ca.SX.sym("cost_scale")
+        params = ca.vertcat(*weights, ca.vec(centers), clearances, pair_distance, cost_scale)
+
+        g, lbg = [], []
+        for i in range(n):
+            rows = dynamics_rows(z, s_idx[i], u_idx[i], dyn)
+            g.append(rows)
+            lbg.append(np.zeros(rows.shape[0]))
+        for k in range(1, T + 1):
+            p = [select(z, s_idx[i, k, :2]) for i in range(n)]
+            for i in range(n):
+                for j in range(i + 1, n):
+                    g.append(ca.sumsqr(p[i] - p[j]) - pair_distance**2)
+                    lbg.append([0.0])
+                for o in range(shape.n_obstacles):
+                    g.append(ca.sumsqr(p[i] - centers[:, o]) - clearances[o] ** 2)
+                    lbg.append([0.0])
+        g = ca.vertcat(*g)
+        self._lbg = np.concatenate([np.asarray(v, dtype=float) for v in lbg])
+        n_dyn = n * T * 4
+        self._ubg = np.concatenate([np.zeros(n_dyn), np.full(g.shape[0] - n_dyn, np.inf)])
+        options = dict(IPOPT_OPTIONS)
+        options.update(ipopt_options or {})
+        self._solver = ca.nlpsol("central_nlp", "ipopt", {"x": z, "p": params, "f": cost_scale * cost, "g": g}, options)
+
+    def solve(
+        self,
+        problem: Problem,
+        weights: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
+        guess: TrajectorySet,
+    ) -> Stage1Result:
+        """Solve for ``problem`` with reported ``weights[i] = (Q~, Qf~, R~)`` from ``guess``."""
+        lbz, ubz = trajectory_bounds(self.layout, problem.agents, problem.dynamics)
+        z0 = np.clip(self.layout.pack(guess.states, guess.controls), lbz, ubz)
+        guess_cost = sum(
+            trajectory_cost(guess.states[i], guess.controls[i], a.goal, *weights[i])
+            for i, a in enumerate(problem.agents)
+        )
+        params = self._parameters(problem, weights, cost_scale=1.0 / max(guess_cost, 1.0))
+        started = time.perf_counter()
+        sol = self._solver(x0=z0, p=params, lbx=lbz, ubx=ubz, lbg=self._lbg, ubg=self._ubg)
+        seconds = time.perf_counter() - started
+        stats = self._solver.stats()
+        status = str(stats.get("return_status", "unknown"))
+        z = np.asarray(sol["x"]).ravel()
+        states, controls = self.layout.split(z)
+        objective = sum(
+            trajectory_cost(states[i], controls[i], a.goal, *weights[i]) for i, a in enumerate(problem.agents)
+        )
+        success = status in ACCEPTED_STATUSES and bool(np.all(np.isfinite(z)))
+        record = SolveRecord("stage1", success, status, int(stats.get("iter_count", -1)), seconds)
+        return Stage1Result(TrajectorySet(states, controls), float(objective), record)
+
+    def _parameters(self, problem: Problem, weights, cost_scale: float) -> np.ndarray:
+        flat = [flatten_weights(a.goal, *weights[i]) for i, a in enumerate(problem.agents)]
+        centers = np.array([o.center for o in problem.obstacles]).reshape(-1, 2).T
+        inflate = problem.radius + problem.separation_margin
+        clearances = np.array([o.radius + inflate for o in problem.obstacles])
+        pair = 2 * problem.radius + problem.separation_margin
+        return np.concatenate([*flat, centers.ravel(order="F"), clearances, [pair, cost_scale]])

@@ -1,0 +1,86 @@
+"""Stage 3: Clarke-pivot transfers with leave-one-out re-runs of the allocation pipeline.
+
+    t_i = sum_{j != i} J_j(y*, theta~_j) - sum_{j != i} J_j(y*_{-i}, theta~_j)
+
+``y*_{-i}`` is the same pipeline re-run without agent ``i`` (same horizon and airspace); the
+second sum is the *pivot cost*. ``t_i > 0`` is a charge, ``t_i < 0`` a credit. Because the
+pipeline is a local solver, ``y*_{-i}`` can be worse than ``y*`` restricted to the others (a
+feasible candidate), giving ``t_i < 0``; ``pivot="best"`` takes the lower of the two.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from planners.allocation import Allocation, Weights, allocate
+from planners.options import MechanismOptions
+from planners.problem import Problem
+from planners.results import SolveRecord
+from planners.solver_cache import SolverCache
+from planners.status import Status
+
+#: where agent i's pivot cost came from
+PIVOT_SOURCES = ("pipeline", "allocation", "fallback")
+
+
+@dataclass(frozen=True, eq=False)
+class Transfers:
+    """Pivot costs, transfers and how each pivot was obtained."""
+
+    pivot_cost: np.ndarray  # (N,)
+    transfer: np.ndarray  # (N,)
+    pivot_source: tuple[str, ...]
+    central_calls: int
+    status: Status
+    messages: tuple[str, ...]
+    records: tuple[SolveRecord, ...]
+    seconds: float
+
+
+def clarke_pivot_transfers(
+    problem: Problem,
+    weights: Weights,
+    allocation: Allocation,
+    variant: str,
+    options: MechanismOptions,
+    cache: SolverCache,
+) -> Transfers:
+    """Transfers of an ok ``allocation``, re-running ``variant``'s pipeline without each agent.
+
+    A leave-one-out run that fails falls back to the others' reported cost in ``y*`` (source
+    ``"fallback"``, transfer zero) and marks the status ``pivot_failed``.
+    """
+    started = time.perf_counter()
+    n = problem.n_agents
+    pivot, source, messages, records, calls = np.zeros(n), [], [], [], 0
+    for i in range(n):
+        others_cost = float(np.sum(np.delete(allocation.reported_cost, i)))
+        if n == 1:  # nobody else: the pivot is an empty sum
+            pivot[i] = 0.0
+            source.append("pipeline")
+            continue
+        guess = allocation.trajectories.without(i) if options.loo_guess == "allocation" else None
+        loo_weights = [w for j, w in enumerate(weights) if j != i]
+        loo = allocate(problem.without(i), loo_weights, variant, options, cache, guess=guess)
+        calls += loo.central_calls
+        records += loo.records
+        if not loo.ok:
+            pivot[i] = others_cost
+            source.append("fallback")
+            messages.append(f"leave-one-out without agent {i} failed ({loo.status}: {loo.message}); pivot fallback")
+            continue
+        pipeline_cost = float(np.sum(loo.reported_cost))
+        if options.pivot == "best" and others_cost < pipeline_cost:
+            pivot[i] = others_cost
+            source.append("allocation")
+        else:
+            pivot[i] = pipeline_cost
+            source.append("pipeline")
+    transfer = np.array([np.sum(np.delete(allocation.reported_cost, i)) for i in range(n)]) - pivot
+    status = Status.PIVOT_FAILED if "fallback" in source else Status.OK
+    return Transfers(
+        pivot, transfer, tuple(source), calls, status, tuple(messages), tuple(records), time.perf_counter() - started
+    )
