@@ -10,3 +10,20 @@ class ValidationError(ValueError):
         self.field = field
         self.reason = reason
         super().__init__(f"{field}: {reason}")
+
+
+def finite_number(value, field: str, *, minimum: float | None = None, strict: bool = False) -> float:
+    """``float(value)`` if it is a real finite number (``> minimum`` if strict, else ``>=``); else a
+    :class:`ValidationError` naming ``field``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) and not hasattr(value, "__float__"):
+        raise ValidationError(field, f"must be a number, got {value!r}")
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ValidationError(field, f"must be a number, got {value!r}") from None
+    if number != number or number in (float("inf"), float("-inf")):
+        raise ValidationError(field, f"must be finite, got {value!r}")
+    if minimum is not None and (number <= minimum if strict else number < minimum):
+        relation = ">" if strict else ">="
+        raise ValidationError(field, f"must be {relation} {minimum:g}, got {value!r}")
+    return number

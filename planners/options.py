@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from planners.corridor_qp import QP_BACKENDS
-from planners.errors import ValidationError
+from planners.errors import ValidationError, finite_number
 
 VARIANTS = ("P1", "P2", "P3", "P4", "P5")
 PIVOT_MODES = ("pipeline", "best")
@@ -44,5 +44,4 @@ class MechanismOptions:
             raise ValidationError("loo_guess", f"expected one of {LOO_GUESSES}, got {self.loo_guess!r}")
         if self.qp_backend not in QP_BACKENDS:
             raise ValidationError("qp_backend", f"expected one of {QP_BACKENDS}, got {self.qp_backend!r}")
-        if not (self.tie_break >= 0):
-            raise ValidationError("tie_break", f"must be >= 0, got {self.tie_break!r}")
+        object.__setattr__(self, "tie_break", finite_number(self.tie_break, "tie_break", minimum=0.0))

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from planners.errors import ValidationError
+from planners.errors import ValidationError, finite_number
 
 STATE_DIM = 4  # x = [px, py, vx, vy]
 CONTROL_DIM = 2  # u = [ax, ay]
@@ -54,10 +54,7 @@ class Dynamics:
 
     def __post_init__(self) -> None:
         for name in ("dt", "v_max", "u_max"):
-            value = getattr(self, name)
-            if not isinstance(value, (int, float, np.floating, np.integer)) or not np.isfinite(value) or value <= 0:
-                raise ValidationError(name, f"must be a positive finite number, got {value!r}")
-            object.__setattr__(self, name, float(value))
+            object.__setattr__(self, name, finite_number(getattr(self, name), name, minimum=0.0, strict=True))
 
     @property
     def A(self) -> np.ndarray:
@@ -79,9 +76,7 @@ class Obstacle:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "center", _frozen_array(self.center, "obstacle.center", (2,)))
-        if not np.isfinite(self.radius) or self.radius <= 0:
-            raise ValidationError("obstacle.radius", f"must be positive, got {self.radius!r}")
-        object.__setattr__(self, "radius", float(self.radius))
+        object.__setattr__(self, "radius", finite_number(self.radius, "obstacle.radius", minimum=0.0, strict=True))
 
 
 @dataclass(frozen=True, eq=False)
@@ -142,12 +137,9 @@ class Problem:
         object.__setattr__(self, "obstacles", tuple(self.obstacles))
         if len(self.agents) < 1:
             raise ValidationError("agents", "at least one agent is required")
-        if not np.isfinite(self.radius) or self.radius <= 0:
-            raise ValidationError("radius", f"must be positive, got {self.radius!r}")
-        if not np.isfinite(self.separation_margin) or self.separation_margin < 0:
-            raise ValidationError("separation_margin", f"must be >= 0, got {self.separation_margin!r}")
-        object.__setattr__(self, "radius", float(self.radius))
-        object.__setattr__(self, "separation_margin", float(self.separation_margin))
+        object.__setattr__(self, "radius", finite_number(self.radius, "radius", minimum=0.0, strict=True))
+        margin = finite_number(self.separation_margin, "separation_margin", minimum=0.0)
+        object.__setattr__(self, "separation_margin", margin)
         if self.horizon_steps is not None:
             latest = max(getattr(a, "landing_step", 0) for a in self.agents)
             if not isinstance(self.horizon_steps, (int, np.integer)) or self.horizon_steps < latest:

@@ -44,7 +44,10 @@ def _field(data: Mapping, key: str, where: str):
 
 def _matrix(value, name: str) -> np.ndarray:
     """Accept a full matrix or a list of diagonal entries."""
-    arr = np.asarray(value, dtype=float)
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValidationError(name, f"not a numeric matrix or diagonal: {value!r}") from None
     if arr.ndim == 1:
         return np.diag(arr)
     return arr

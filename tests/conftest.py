@@ -1,0 +1,230 @@
+"""Shared fixtures of the planner test suite.
+
+Expensive mechanism runs (the nominal case under every variant, sampled Monte Carlo scenarios)
+are computed once per *session*, even under ``pytest -n 2``: :class:`RunCache` keeps results in
+memory and in a directory shared by all xdist workers, guarded by a file lock, so whichever
+worker needs a run first computes it and the other one loads the pickle. Runs are deterministic
+(pinned by ``test_mechanism_nominal.py``), so it does not matter which process computed them.
+
+Tests marked ``slow`` are skipped unless selected with ``-m slow`` (or any ``-m`` expression
+naming ``slow``), as ``pyproject.toml`` documents ("opt-in with -m slow").
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import pickle
+import re
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import planners
+from aam_vcg_env import scenarios
+
+#: Monte Carlo seeds run in the default suite (all variants of these are in the slow sweep too)
+DEFAULT_MC_SEEDS = (0, 1)
+#: Monte Carlo seeds of the slow 5 x 5 sweep
+SLOW_MC_SEEDS = (0, 1, 2, 3, 4)
+
+# Hand-made weights for the small algebraic problems: light enough that the speed and control
+# bounds stay inactive, so the single-agent optimum is the equality-constrained LQ solution.
+SMALL_Q = np.diag([2.0, 2.0, 1.0, 1.0])
+SMALL_R = np.eye(2)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Skip ``@pytest.mark.slow`` tests unless ``-m`` mentions ``slow``."""
+    if "slow" in (config.getoption("-m") or ""):
+        return
+    skip = pytest.mark.skip(reason="slow: opt in with -m slow")
+    for item in items:
+        if "slow" in item.keywords:
+            item.add_marker(skip)
+
+
+# -- problem builders ------------------------------------------------------------------------------
+def make_agent(x0, goal, landing_step: int, scale: float = 1.0, Q=SMALL_Q, R=SMALL_R) -> planners.AgentSpec:
+    """An agent starting at rest (2-vector ``x0``) or in a given state (4-vector), resting at ``goal``."""
+    x0 = list(x0) + [0.0, 0.0] if len(x0) == 2 else list(x0)
+    return planners.AgentSpec(
+        x0=x0, goal=list(goal) + [0.0, 0.0], landing_step=landing_step, Q=scale * Q, Qf=scale * Q, R=scale * R
+    )
+
+
+def far_lanes_problem() -> planners.Problem:
+    """Two agents in lanes 10 m apart, no obstacles, 2.5-3 s horizon: they never interact."""
+    return planners.Problem(
+        agents=(make_agent([10.0, 5.0], [0.0, 5.0], 30), make_agent([10.0, -5.0], [0.0, -5.0], 25)),
+        name="far-lanes",
+    )
+
+
+def swap_problem() -> planners.Problem:
+    """Two agents that swap sides head-on (lanes 0.35 m apart < 2r) in 3 s: each must dodge the other."""
+    return planners.Problem(
+        agents=(make_agent([0.0, 0.2], [8.0, 0.2], 30), make_agent([8.0, -0.15], [0.0, -0.15], 30)),
+        name="swap",
+    )
+
+
+def lq_optimum(agent: planners.AgentSpec, dynamics: planners.Dynamics, horizon: int):
+    """The single-agent optimum without speed/control bounds, by a dense numpy KKT solve.
+
+    Error coordinates ``e = x - goal`` (the goal is a rest state, so ``A goal = goal``):
+    ``min sum_{k<T} e'Qe + u'Ru + e_T'Qf e_T`` s.t. ``e_{k+1} = A e_k + B u_k``, ``e_0 = x0 - goal``,
+    ``e_k = 0`` for ``k >= L``. Returns ``(states (T+1, 4), controls (T, 2), cost)``.
+    """
+    T, nx, nu, dt = horizon, 4, 2, dynamics.dt
+    nz = (T + 1) * nx + T * nu
+    eye = np.eye(2)
+    A = np.block([[eye, dt * eye], [np.zeros((2, 2)), eye]])
+    B = np.vstack([0.5 * dt**2 * eye, dt * eye])
+
+    def xs(k):
+        return slice(k * nx, (k + 1) * nx)
+
+    def us(k):
+        return slice((T + 1) * nx + k * nu, (T + 1) * nx + (k + 1) * nu)
+
+    H = np.zeros((nz, nz))
+    for k in range(T):
+        H[xs(k), xs(k)] = agent.Q
+        H[us(k), us(k)] = agent.R
+    H[xs(T), xs(T)] = agent.Qf
+    rows, rhs = [], []
+
+    def new_row():
+        return np.zeros((nx, nz))
+
+    row = new_row()
+    row[:, xs(0)] = np.eye(nx)
+    rows.append(row)
+    rhs.append(agent.x0 - agent.goal)
+    for k in range(T):
+        row = new_row()
+        row[:, xs(k + 1)] = np.eye(nx)
+        row[:, xs(k)] = -A
+        row[:, us(k)] = -B
+        rows.append(row)
+        rhs.append(np.zeros(nx))
+    for k in range(agent.landing_step, T + 1):
+        row = new_row()
+        row[:, xs(k)] = np.eye(nx)
+        rows.append(row)
+        rhs.append(np.zeros(nx))
+    C, d = np.vstack(rows), np.concatenate(rhs)
+    kkt = np.block([[2 * H, C.T], [C, np.zeros((C.shape[0], C.shape[0]))]])
+    z = np.linalg.solve(kkt, np.concatenate([np.zeros(nz), d]))[:nz]
+    states = np.array([z[xs(k)] for k in range(T + 1)]) + agent.goal
+    controls = np.array([z[us(k)] for k in range(T)])
+    return states, controls, float(z @ H @ z)
+
+
+def quadratic_cost(states, controls, goal, Q, Qf, R) -> float:
+    """``J`` recomputed with explicit loops (independent of ``planners.cost``)."""
+    states, controls, goal = np.asarray(states), np.asarray(controls), np.asarray(goal)
+    Q, Qf, R = np.asarray(Q), np.asarray(Qf), np.asarray(R)
+    total = 0.0
+    for k in range(controls.shape[0]):
+        e = states[k] - goal
+        total += float(e @ Q @ e) + float(controls[k] @ R @ controls[k])
+    e = states[-1] - goal
+    return total + float(e @ Qf @ e)
+
+
+def montecarlo_case(seed: int) -> tuple[planners.Problem, list[float], int]:
+    """The Monte Carlo protocol for one seed: a sampled scenario, then its misreporter (x100)."""
+    rng = np.random.default_rng(seed)
+    problem = scenarios.sample(rng)
+    liar = scenarios.sample_misreporter(rng)
+    lam = [1.0] * problem.n_agents
+    lam[liar] = scenarios.NOMINAL_MISREPORT
+    return problem, lam, liar
+
+
+# -- the cross-worker run cache ----------------------------------------------------------------------
+class RunCache:
+    """Memoize expensive runs by key, in memory and in a directory shared by the xdist workers."""
+
+    def __init__(self, directory: Path) -> None:
+        self.directory = directory
+        self.directory.mkdir(parents=True, exist_ok=True)
+        self._memory: dict[str, object] = {}
+
+    def get(self, key: str, compute: Callable[[], object]):
+        if key in self._memory:
+            return self._memory[key]
+        stem = re.sub(r"[^A-Za-z0-9_.=-]+", "_", key)
+        path = self.directory / f"{stem}.pkl"
+        with open(self.directory / f"{stem}.lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            try:
+                if path.exists():
+                    value = pickle.loads(path.read_bytes())
+                else:
+                    value = compute()
+                    tmp = path.with_suffix(f".tmp{os.getpid()}")
+                    tmp.write_bytes(pickle.dumps(value))
+                    tmp.replace(path)
+            finally:
+                fcntl.flock(lock, fcntl.LOCK_UN)
+        self._memory[key] = value
+        return value
+
+
+@pytest.fixture(scope="session")
+def run_cache(tmp_path_factory: pytest.TempPathFactory) -> RunCache:
+    base = tmp_path_factory.getbasetemp()
+    shared = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+    return RunCache(shared / "aam-vcg-run-cache")
+
+
+@pytest.fixture(scope="session")
+def nominal_problem() -> planners.Problem:
+    return scenarios.get("paper-nominal")
+
+
+@pytest.fixture(scope="session")
+def nominal_multipliers() -> list[float]:
+    return scenarios.nominal_multipliers()
+
+
+@pytest.fixture(scope="session")
+def nominal_run(run_cache, nominal_problem, nominal_multipliers) -> Callable[..., planners.Outcome]:
+    """``nominal_run(variant, **options)``: the nominal case with the paper's misreport (agent 3 x100),
+    computed once per session."""
+
+    def get(variant: str, **options) -> planners.Outcome:
+        key = "nominal-" + variant + "".join(f"-{k}={v}" for k, v in sorted(options.items()))
+        return run_cache.get(key, lambda: planners.run(nominal_problem, nominal_multipliers, variant, **options))
+
+    return get
+
+
+@pytest.fixture(scope="session")
+def montecarlo_run(run_cache) -> Callable[[int, str], planners.Outcome]:
+    """``montecarlo_run(seed, variant)``: one sampled paper-montecarlo case, computed once per session."""
+
+    def get(seed: int, variant: str) -> planners.Outcome:
+        problem, lam, _ = montecarlo_case(seed)
+        return run_cache.get(f"montecarlo-{seed}-{variant}", lambda: planners.run(problem, lam, variant))
+
+    return get
+
+
+@pytest.fixture(scope="session")
+def small_run(run_cache) -> Callable[..., planners.Outcome]:
+    """``small_run(name, variant, multipliers=None, **options)`` for the hand-made problems."""
+    builders = {"far": far_lanes_problem, "swap": swap_problem}
+
+    def get(name: str, variant: str, multipliers=None, **options) -> planners.Outcome:
+        problem = builders[name]()
+        lam = [1.0] * problem.n_agents if multipliers is None else list(multipliers)
+        key = f"small-{name}-{variant}-{lam}" + "".join(f"-{k}={v}" for k, v in sorted(options.items()))
+        return run_cache.get(key, lambda: planners.run(problem, lam, variant, **options))
+
+    return get
