@@ -1,0 +1,71 @@
+"""A bounded cache of mechanism outcomes keyed by (scenario, variant, reports, options).
+
+The mechanism is deterministic, so a cached outcome is exactly what a re-run would return;
+RL and best-response searches revisit the same report profiles often.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections import OrderedDict
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+import planners
+
+
+def problem_fingerprint(problem: planners.Problem) -> str:
+    """A stable digest of everything that defines ``problem``."""
+    text = json.dumps(planners.problem_to_dict(problem), sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+class OutcomeCache:
+    """LRU cache around :func:`planners.run` (``max_size = 0`` disables caching)."""
+
+    def __init__(self, max_size: int = 256) -> None:
+        self.max_size = max_size
+        self._store: OrderedDict[tuple, planners.Outcome] = OrderedDict()
+        self._fingerprints: dict[int, tuple[planners.Problem, str]] = {}
+        self.hits = 0
+        self.misses = 0
+
+    def _fingerprint(self, problem: planners.Problem) -> str:
+        entry = self._fingerprints.get(id(problem))
+        if entry is None or entry[0] is not problem:
+            entry = (problem, problem_fingerprint(problem))
+            if len(self._fingerprints) > 64:
+                self._fingerprints.clear()
+            self._fingerprints[id(problem)] = entry
+        return entry[1]
+
+    def run(
+        self, problem: planners.Problem, multipliers: np.ndarray, variant: str, options: Mapping[str, Any]
+    ) -> planners.Outcome:
+        lam = np.asarray(multipliers, dtype=float)
+        key = (self._fingerprint(problem), variant, lam.shape, lam.tobytes(), tuple(sorted(options.items())))
+        if key in self._store:
+            self.hits += 1
+            self._store.move_to_end(key)
+            return self._store[key]
+        self.misses += 1
+        outcome = planners.run(problem, lam, variant, **options)
+        if self.max_size > 0:
+            self._store[key] = outcome
+            while len(self._store) > self.max_size:
+                self._store.popitem(last=False)
+        return outcome
+
+    def clear(self) -> None:
+        self._store.clear()
+
+    def __len__(self) -> int:
+        return len(self._store)
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_fingerprints"] = {}  # keyed by id(): meaningless in another process
+        return state
