@@ -45,8 +45,8 @@ class OutcomeCache:
     def run(
         self, problem: planners.Problem, multipliers: np.ndarray, variant: str, options: Mapping[str, Any]
     ) -> planners.Outcome:
-        lam = np.asarray(multipliers, dtype=float)
-        key = (self._fingerprint(problem), variant, lam.shape, lam.tobytes(), tuple(sorted(options.items())))
+        lam = planners.as_report_multipliers(multipliers, problem.n_agents)  # (N, 2): scalar == per-term key
+        key = (self._fingerprint(problem), variant, lam.tobytes(), tuple(sorted(options.items())))
         if key in self._store:
             self.hits += 1
             self._store.move_to_end(key)

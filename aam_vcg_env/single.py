@@ -9,19 +9,14 @@ not given). The learner is a fixed index, or drawn per episode with ``learner="r
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any, Protocol
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
 from aam_vcg_env.env import LandingParallelEnv
+from agents.base import ReportPolicy
 from planners import ValidationError
-
-
-class ReportPolicy(Protocol):
-    """A report policy: maps an agent's observation to an action of its action space."""
-
-    def act(self, observation: np.ndarray) -> Any: ...
 
 
 class SingleReportEnv(gym.Env):

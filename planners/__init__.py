@@ -7,7 +7,7 @@ from planners.errors import ValidationError
 from planners.mechanism import run
 from planners.options import VARIANTS, MechanismOptions
 from planners.outcome import SCHEMA, Outcome, check_outcome_identities
-from planners.problem import AgentSpec, Dynamics, Obstacle, Problem
+from planners.problem import AgentSpec, Dynamics, Obstacle, Problem, as_report_multipliers
 from planners.safety import SafetyReport, check_safety
 from planners.serialization import problem_from_dict, problem_to_dict
 from planners.solver_cache import SolverCache
@@ -26,6 +26,7 @@ __all__ = [
     "SolverCache",
     "Status",
     "ValidationError",
+    "as_report_multipliers",
     "check_outcome_identities",
     "check_safety",
     "problem_from_dict",
