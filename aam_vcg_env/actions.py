@@ -34,10 +34,14 @@ class ActionCodec:
         return spaces.MultiDiscrete([len(self.grid)] * 2)
 
     def to_multiplier(self, action, agent: str = "agent") -> np.ndarray:
-        """``(lambda_Q, lambda_R)`` of a valid action; a clear ValueError otherwise."""
+        """``(lambda_Q, lambda_R)`` of a valid action; a clear ValueError naming ``agent`` otherwise."""
+        if isinstance(action, (bool, np.bool_, str, bytes)) or np.asarray(action).dtype.kind in "bUSO":
+            raise ValueError(f"action of {agent}: expected a number or an array of numbers, got {action!r}")
+        if np.ndim(action) > 1:
+            raise ValueError(f"action of {agent}: expected shape ({self.n_terms},) or a scalar, got {np.shape(action)}")
         if self.action_type == "continuous":
-            arr = np.asarray(action, dtype=float).reshape(-1) if np.ndim(action) <= 1 else None
-            if arr is None or arr.shape != (self.n_terms,):
+            arr = np.asarray(action, dtype=float).reshape(-1)
+            if arr.shape != (self.n_terms,):
                 raise ValueError(f"action of {agent}: expected shape ({self.n_terms},), got {np.shape(action)}")
             if not np.all(np.isfinite(arr)):
                 raise ValueError(f"action of {agent}: contains NaN or inf ({arr.tolist()})")

@@ -1,6 +1,7 @@
 """The ``aam-vcg`` command line.
 
     aam-vcg run [--scenario NAME|FILE] [--variant P4] [--multipliers 1,1,100] [--json FILE] [--plots DIR]
+    aam-vcg bench [--agents 3,5] [--repeats 3] [--json FILE]
 
 With no options ``aam-vcg run`` runs the paper's nominal case (agent 3 misreports x100, P4)
 and writes ``results/outcome.json`` and the figures into ``results/``. Bad input ends with one
@@ -71,6 +72,41 @@ def _run(args: argparse.Namespace) -> int:
     return 0 if outcome.ok else 1
 
 
+def parse_int_list(text: str, field: str) -> list[int]:
+    """``"2,3,5"`` -> ``[2, 3, 5]`` (a ValidationError naming ``field`` otherwise)."""
+    try:
+        values = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise planners.ValidationError(field, f"expected integers separated by commas, got {text!r}") from None
+    if not values:
+        raise planners.ValidationError(field, "empty list")
+    return values
+
+
+def _bench(args: argparse.Namespace) -> int:
+    import json
+
+    from aam_vcg_env.benchmark import run_benchmark
+    from aam_vcg_env.tables import bench_table
+
+    agents = parse_int_list(args.agents, "agents")
+    if any(n < 2 for n in agents):
+        raise planners.ValidationError("agents", f"need at least 2 agents per row, got {agents}")
+    if args.repeats < 1:
+        raise planners.ValidationError("repeats", f"must be >= 1, got {args.repeats}")
+    options = {"stage1_solver": args.stage1_solver, "workers": args.workers}
+    report = run_benchmark(
+        agents, args.repeats, baseline=not args.no_baseline, options=options,
+        progress=lambda text: print(f"bench: {text}", file=sys.stderr, flush=True),
+    )  # fmt: skip
+    print(bench_table(report))
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(report, indent=2))
+        print(f"benchmark JSON: {args.json}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="aam-vcg", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -86,6 +122,15 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--json", default=None, help="write the outcome JSON here")
     run.add_argument("--plots", default=None, help="write the figures into this folder")
     run.set_defaults(handler=_run)
+
+    bench = sub.add_parser("bench", help="time the P4 mechanism per agent count next to a straightforward baseline")
+    bench.add_argument("--agents", default="3,5", help="agent counts, e.g. 2,3,4,5,6,7,8,9,10 (default 3,5)")
+    bench.add_argument("--repeats", type=int, default=3, help="timed runs per agent count (median)")
+    bench.add_argument("--stage1-solver", default="scp", choices=("scp", "ipopt"), help="fast path's Stage 1")
+    bench.add_argument("--workers", type=int, default=1, help="processes for the leave-one-out pipelines")
+    bench.add_argument("--no-baseline", action="store_true", help="skip the Opti baseline (slow for large N)")
+    bench.add_argument("--json", default=None, help="write the benchmark JSON here")
+    bench.set_defaults(handler=_bench)
     return parser
 
 

@@ -41,6 +41,7 @@ import numpy as np
 
 import planners
 from planners import ValidationError
+from planners.errors import finite_number
 
 ACTION_TYPES = ("continuous", "discrete")
 REPORTS = ("scalar", "per_term")
@@ -107,7 +108,10 @@ def _validate(config: dict[str, Any]) -> None:
     if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi):
         raise ValidationError("multiplier_range", f"need 0 < lambda_min < lambda_max, got {lo_hi!r}")
     config["multiplier_range"] = (lo, hi)
-    grid = np.asarray(config["multiplier_grid"], dtype=float)
+    try:
+        grid = np.asarray(config["multiplier_grid"], dtype=float)
+    except (TypeError, ValueError):
+        raise ValidationError("multiplier_grid", f"not a list of numbers: {config['multiplier_grid']!r}") from None
     if grid.ndim != 1 or grid.size < 2 or not np.all(np.isfinite(grid)) or np.any(grid <= 0):
         raise ValidationError("multiplier_grid", "expected at least two positive finite multipliers")
     if np.any(np.diff(grid) <= 0):
@@ -116,11 +120,18 @@ def _validate(config: dict[str, Any]) -> None:
     rounds = config["rounds"]
     if isinstance(rounds, bool) or not isinstance(rounds, (int, np.integer)) or rounds < 1:
         raise ValidationError("rounds", f"must be an integer >= 1, got {rounds!r}")
-    if not np.isfinite(config["failure_utility"]):
-        raise ValidationError("failure_utility", "must be finite")
-    if not isinstance(config["mechanism_options"], Mapping):
+    config["failure_utility"] = finite_number(config["failure_utility"], "failure_utility")
+    options = config["mechanism_options"]
+    if not isinstance(options, Mapping):
         raise ValidationError("mechanism_options", "expected a mapping of planners.run options")
-    planners.MechanismOptions(**config["mechanism_options"])  # validates the option names and values
+    known = planners.MechanismOptions.__dataclass_fields__
+    unknown_options = sorted(set(options) - set(known))
+    if unknown_options:
+        raise ValidationError(f"mechanism_options.{unknown_options[0]}", f"unknown option (known: {', '.join(known)})")
+    try:
+        planners.MechanismOptions(**options)
+    except ValidationError as exc:
+        raise ValidationError(f"mechanism_options.{exc.field}", exc.reason) from None
     size = config["outcome_cache_size"]
     if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 0:
         raise ValidationError("outcome_cache_size", f"must be an integer >= 0, got {size!r}")

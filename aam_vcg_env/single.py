@@ -53,7 +53,19 @@ class SingleReportEnv(gym.Env):
         self.render_mode = self.parallel.render_mode
         self.observation_space = self.parallel.observation_space("agent_0")
         self.action_space = self.parallel.action_space("agent_0")
-        self._truthful_action = self.parallel.codec.to_action(1.0)
+        without_policy = [j for j in range(n) if j not in self.opponents]
+        if learner != "random":
+            without_policy = [j for j in without_policy if j != self.learner]
+        self._truthful_action = None  # the action of lambda = 1, for opponents without a policy
+        if without_policy:
+            try:
+                self._truthful_action = self.parallel.codec.to_action(1.0)
+            except ValueError:
+                raise ValidationError(
+                    "opponents",
+                    f"agents {without_policy} have no policy and report truthfully (lambda = 1), but 1 is not on "
+                    "the grid (multiplier_grid): give them policies or put 1 on the grid",
+                ) from None
         self._observations: dict[str, np.ndarray] = {}
 
     @property

@@ -55,3 +55,34 @@ def _render(table: Table) -> str:
     buffer = io.StringIO()
     Console(file=buffer, width=110, force_terminal=False, color_system=None).print(table)
     return buffer.getvalue().rstrip()
+
+
+def bench_table(report: dict) -> str:
+    """The ``aam-vcg bench`` rows beside the paper's Table I (seconds)."""
+    table = Table(title=f"P4 mechanism with transfers - {report['date']}", title_justify="left")
+    columns = (
+        "N", "mechanism", "stage 1", "stage 2", "final", "pivot", "execution", "agent QP",
+        "baseline stage 1", "speedup", "J gap", "calls", "paper central", "paper agent",
+    )  # fmt: skip
+    for col in columns:
+        table.add_column(col, justify="right")
+    for row in report["rows"]:
+        table.add_row(
+            str(row["n_agents"]),
+            f"{row['mechanism_s']:.3f}",
+            f"{row['stage1_s']:.3f}",
+            f"{row['stage2_s']:.3f}",
+            f"{row['final_s']:.3f}",
+            f"{row['pivot_s']:.3f}",
+            f"{row['execution_s']:.3f}",
+            f"{row['agent_qp_s'] * 1e3:.1f} ms",
+            f"{row['baseline_stage1_s']:.2f}",
+            f"{row['baseline_ratio']:.0f}x" if row["baseline_ratio"] == row["baseline_ratio"] else "-",
+            f"{row['stage1_objective_gap']:+.1e}"
+            if row["stage1_objective_gap"] == row["stage1_objective_gap"]
+            else "-",
+            str(row["central_calls"]),
+            "-" if row["paper_central_s"] is None else f"{row['paper_central_s']:g}",
+            "-" if row["paper_agent_s"] is None else f"{row['paper_agent_s']:g}",
+        )
+    return _render(table)

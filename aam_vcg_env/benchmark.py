@@ -1,0 +1,145 @@
+"""Timing harness of ``aam-vcg bench``: the full P4 mechanism per agent count, stage by stage,
+next to a straightforward Stage-1 baseline (CasADi ``Opti`` rebuilt per call, cold start).
+
+For each ``N`` the scenario is ``paper-nominal`` (N = 3) or ``paper-scaling(N)``, agent N
+misreports x100 as in the paper's nominal case, and:
+
+- ``mechanism_s``: ``planners.run`` under P4 with transfers (all ``N^2 + 2N + 2`` central calls
+  and the execution), median over ``repeats`` runs with built solvers (the one-off build time
+  is ``build_s``);
+- ``stage1_s`` / ``stage2_s`` / ``final_s`` / ``pivot_s`` / ``execution_s``: medians of the
+  per-stage wall times of those runs;
+- ``agent_qp_s``: median of one agent-level execution QP;
+- ``baseline_stage1_s``: the Opti baseline of the same Stage 1 (``planners.stage1_opti``), and
+  ``stage1_objective_gap``: ``(J_fast - J_baseline) / |J_baseline|`` (negative: fast is better).
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import os
+import platform
+import statistics
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+import planners
+from aam_vcg_env import scenarios
+from planners.allocation import solve_stage1
+from planners.problem import as_report_multipliers, reported_weights
+from planners.stage1_opti import solve_stage1_opti
+
+#: the paper's Table I (central time, agent-level time, seconds) by agent count
+PAPER_TABLE_I = {3: (147.08, 2.26), 4: (347.4, 2.30), 5: (924.0, 2.34)}
+
+
+@dataclass(frozen=True)
+class BenchRow:
+    n_agents: int
+    mechanism_s: float
+    stage1_s: float
+    stage2_s: float
+    final_s: float
+    pivot_s: float
+    execution_s: float
+    agent_qp_s: float
+    baseline_stage1_s: float
+    stage1_objective_gap: float
+    build_s: float
+    central_calls: int
+    status: str
+    paper_central_s: float | None
+    paper_agent_s: float | None
+
+    @property
+    def baseline_ratio(self) -> float:
+        """``baseline_stage1_s / stage1_s``: how much faster the fast Stage 1 is."""
+        return self.baseline_stage1_s / self.stage1_s
+
+
+def bench_problem(n_agents: int) -> planners.Problem:
+    return scenarios.get("paper-nominal") if n_agents == 3 else scenarios.paper_scaling(n_agents)
+
+
+def bench_multipliers(n_agents: int) -> list[float]:
+    return [1.0] * (n_agents - 1) + [scenarios.NOMINAL_MISREPORT]
+
+
+def _median(values: Sequence[float]) -> float:
+    return float(statistics.median(values)) if values else float("nan")
+
+
+def bench_agents(n_agents: int, repeats: int = 3, baseline: bool = True, options: dict | None = None) -> BenchRow:
+    """Time the P4 mechanism for ``n_agents`` (see the module docstring)."""
+    options = dict(options or {})
+    problem, lam = bench_problem(n_agents), bench_multipliers(n_agents)
+    cache = planners.SolverCache()
+    first = planners.run(problem, lam, "P4", cache=cache, **options)  # builds every solver
+    outcomes = [planners.run(problem, lam, "P4", cache=cache, **options) for _ in range(repeats)]
+    timings = {key: _median([o.timings.get(key, np.nan) for o in outcomes]) for key in outcomes[0].timings}
+    qp_seconds = [r.seconds for o in outcomes for r in o.solver_records if r.stage == "execution"]
+
+    weights = [
+        reported_weights(a, m) for a, m in zip(problem.agents, as_report_multipliers(lam, n_agents), strict=True)
+    ]
+    stage1_solver = options.get("stage1_solver", "ipopt")
+    stage1 = solve_stage1(problem, weights, cache, solver=stage1_solver)
+    baseline_s, gap = float("nan"), float("nan")
+    if baseline:
+        reference = solve_stage1_opti(problem, weights)
+        baseline_s = reference.record.seconds
+        if reference.record.success:
+            gap = (stage1.objective - reference.objective) / abs(reference.objective)
+    paper = PAPER_TABLE_I.get(n_agents, (None, None))
+    return BenchRow(
+        n_agents=n_agents,
+        mechanism_s=timings["total_s"],
+        stage1_s=timings.get("stage1_s", np.nan),
+        stage2_s=timings.get("stage2_s", np.nan),
+        final_s=timings.get("final_s", np.nan),
+        pivot_s=timings.get("pivot_s", np.nan),
+        execution_s=timings.get("execution_s", np.nan),
+        agent_qp_s=_median(qp_seconds),
+        baseline_stage1_s=baseline_s,
+        stage1_objective_gap=float(gap),
+        build_s=max(first.timings["total_s"] - timings["total_s"], 0.0),
+        central_calls=int(outcomes[0].central_calls),
+        status=outcomes[0].status.value,
+        paper_central_s=paper[0],
+        paper_agent_s=paper[1],
+    )
+
+
+def machine_info() -> dict:
+    return {
+        "platform": platform.platform(),
+        "processor": platform.processor() or platform.machine(),
+        "cpus": os.cpu_count(),
+        "python": platform.python_version(),
+        "casadi": __import__("casadi").__version__,
+    }
+
+
+def run_benchmark(
+    agents: Sequence[int] = (3, 5),
+    repeats: int = 3,
+    baseline: bool = True,
+    options: dict | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> dict:
+    """The benchmark report: ``{"rows": [...], "machine", "date", "repetitions", "options"}``."""
+    rows = []
+    for n in agents:
+        if progress is not None:
+            progress(f"N = {n}")
+        rows.append(bench_agents(n, repeats, baseline, options))
+    return {
+        "rows": [dict(asdict(r), baseline_ratio=r.baseline_ratio) for r in rows],
+        "machine": machine_info(),
+        "date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+        "repetitions": repeats,
+        "options": dict(options or {}),
+        "paper_table_I": {str(n): {"central_s": c, "agent_s": a} for n, (c, a) in PAPER_TABLE_I.items()},
+    }
