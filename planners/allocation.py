@@ -14,7 +14,7 @@ Every variant but P2 then re-solves each agent's QP with ``mu*`` fixed: the allo
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -65,11 +65,27 @@ class Allocation:
 
 # -- stages --------------------------------------------------------------------------------------
 def solve_stage1(
-    problem: Problem, weights: Weights, cache: SolverCache, guess: TrajectorySet | None = None
+    problem: Problem,
+    weights: Weights,
+    cache: SolverCache,
+    guess: TrajectorySet | None = None,
+    solver: str = "ipopt",
 ) -> Stage1Result:
-    """Stage 1 from the documented deterministic guess (or the one given)."""
+    """Stage 1 from the documented deterministic guess (or the one given).
+
+    ``solver="scp"`` tries the sequential convex solver first and falls back to IPOPT from
+    the same guess when it fails (the record then says ``ipopt after scp: ...``).
+    """
     shape = CentralShape(problem.n_agents, problem.horizon, len(problem.obstacles), problem.dynamics.dt)
     start = guess if guess is not None else TrajectorySet(*initial_guess(problem))
+    if solver == "scp":
+        result = cache.central_scp(shape).solve(problem, weights, start)
+        if result.record.success:
+            return result
+        fallback = cache.central(shape).solve(problem, weights, start)
+        status = f"ipopt after scp ({result.record.return_status}): {fallback.record.return_status}"
+        record = replace(fallback.record, return_status=status, seconds=fallback.record.seconds + result.record.seconds)
+        return replace(fallback, record=record)
     return cache.central(shape).solve(problem, weights, start)
 
 
@@ -192,7 +208,7 @@ def allocate(
         return Allocation(status, message, central_calls=calls, records=tuple(records), timings=timings, **parts)
 
     started = time.perf_counter()
-    stage1 = solve_stage1(problem, weights, cache, guess)
+    stage1 = solve_stage1(problem, weights, cache, guess, options.stage1_solver)
     timings["stage1"] = time.perf_counter() - started
     records.append(stage1.record)
     nominal = stage1.trajectories

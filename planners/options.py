@@ -10,6 +10,7 @@ from planners.errors import ValidationError, finite_number
 VARIANTS = ("P1", "P2", "P3", "P4", "P5")
 PIVOT_MODES = ("pipeline", "best")
 LOO_GUESSES = ("cold", "allocation")
+STAGE1_SOLVERS = ("ipopt", "scp")
 
 
 @dataclass(frozen=True)
@@ -27,6 +28,11 @@ class MechanismOptions:
             but the pivot may then depend on agent ``i``'s own report).
         qp_backend: ``"piqp"`` (default) or ``"ipopt"`` for every corridor QP.
         tie_break: weight of the Stage-2 / P5 tie-break relative to the scaled cost.
+        stage1_solver: ``"ipopt"`` (the NLP, default) or ``"scp"`` (sequential convex QPs with
+            tangent halfspaces, :mod:`planners.stage1_scp`; falls back to IPOPT from the same
+            guess if a QP fails or it does not settle).
+        workers: processes for the leave-one-out pipelines (1: in this process). Each worker
+            builds its own solvers once and keeps them; the numbers are identical.
     """
 
     bounded_mixing: bool = True
@@ -34,6 +40,8 @@ class MechanismOptions:
     loo_guess: str = "cold"
     qp_backend: str = "piqp"
     tie_break: float = 1e-6
+    stage1_solver: str = "ipopt"
+    workers: int = 1
 
     def __post_init__(self) -> None:
         if not isinstance(self.bounded_mixing, bool):
@@ -44,4 +52,8 @@ class MechanismOptions:
             raise ValidationError("loo_guess", f"expected one of {LOO_GUESSES}, got {self.loo_guess!r}")
         if self.qp_backend not in QP_BACKENDS:
             raise ValidationError("qp_backend", f"expected one of {QP_BACKENDS}, got {self.qp_backend!r}")
+        if self.stage1_solver not in STAGE1_SOLVERS:
+            raise ValidationError("stage1_solver", f"expected one of {STAGE1_SOLVERS}, got {self.stage1_solver!r}")
+        if isinstance(self.workers, bool) or not isinstance(self.workers, int) or self.workers < 1:
+            raise ValidationError("workers", f"must be an integer >= 1, got {self.workers!r}")
         object.__setattr__(self, "tie_break", finite_number(self.tie_break, "tie_break", minimum=0.0))

@@ -5,6 +5,7 @@ from __future__ import annotations
 from planners.corridor_qp import CorridorQP, CorridorShape
 from planners.joint_qp import JointCorridorQP, JointShape
 from planners.stage1 import CentralNLP, CentralShape
+from planners.stage1_scp import CentralSCP
 
 
 class SolverCache:
@@ -13,6 +14,7 @@ class SolverCache:
 
     def __init__(self) -> None:
         self._central: dict[CentralShape, CentralNLP] = {}
+        self._central_scp: dict[CentralShape, CentralSCP] = {}
         self._corridor: dict[CorridorShape, CorridorQP] = {}
         self._joint: dict[JointShape, JointCorridorQP] = {}
 
@@ -20,6 +22,11 @@ class SolverCache:
         if shape not in self._central:
             self._central[shape] = CentralNLP(shape)
         return self._central[shape]
+
+    def central_scp(self, shape: CentralShape) -> CentralSCP:
+        if shape not in self._central_scp:
+            self._central_scp[shape] = CentralSCP(shape)
+        return self._central_scp[shape]
 
     def corridor(self, shape: CorridorShape) -> CorridorQP:
         if shape not in self._corridor:
@@ -32,7 +39,7 @@ class SolverCache:
         return self._joint[shape]
 
     def __len__(self) -> int:
-        return len(self._central) + len(self._corridor) + len(self._joint)
+        return len(self._central) + len(self._central_scp) + len(self._corridor) + len(self._joint)
 
 
 _DEFAULT = SolverCache()

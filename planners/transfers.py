@@ -11,6 +11,7 @@ feasible candidate), giving ``t_i < 0``; ``pivot="best"`` takes the lower of the
 from __future__ import annotations
 
 import time
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,7 +20,7 @@ from planners.allocation import Allocation, Weights, allocate
 from planners.options import MechanismOptions
 from planners.problem import Problem
 from planners.results import SolveRecord
-from planners.solver_cache import SolverCache
+from planners.solver_cache import SolverCache, default_cache
 from planners.status import Status
 
 #: where agent i's pivot cost came from
@@ -40,6 +41,46 @@ class Transfers:
     seconds: float
 
 
+def leave_one_out(
+    problem: Problem,
+    weights: Weights,
+    agent: int,
+    variant: str,
+    options: MechanismOptions,
+    cache: SolverCache | None = None,
+    allocation: Allocation | None = None,
+) -> Allocation:
+    """``y*_{-i}``: ``variant``'s pipeline re-run without ``agent`` (same horizon and airspace).
+
+    With ``options.loo_guess == "allocation"`` Stage 1 starts from ``allocation`` without the agent.
+    """
+    guess = allocation.trajectories.without(agent) if options.loo_guess == "allocation" else None
+    loo_weights = [w for j, w in enumerate(weights) if j != agent]
+    cache = cache if cache is not None else default_cache()
+    return allocate(problem.without(agent), loo_weights, variant, options, cache, guess=guess)
+
+
+_POOLS: dict[int, ProcessPoolExecutor] = {}
+
+
+def worker_pool(workers: int) -> ProcessPoolExecutor:
+    """A process pool kept for the life of the process (workers keep their built solvers)."""
+    if workers not in _POOLS:
+        _POOLS[workers] = ProcessPoolExecutor(max_workers=workers)
+    return _POOLS[workers]
+
+
+def _leave_one_out_runs(problem, weights, allocation, variant, options, cache) -> list[Allocation]:
+    n = problem.n_agents
+    if options.workers <= 1:
+        return [leave_one_out(problem, weights, i, variant, options, cache, allocation) for i in range(n)]
+    # each worker process uses its own process-wide solver cache; results are identical
+    pool = worker_pool(options.workers)
+    guess_source = allocation if options.loo_guess == "allocation" else None
+    futures = [pool.submit(leave_one_out, problem, weights, i, variant, options, None, guess_source) for i in range(n)]
+    return [f.result() for f in futures]
+
+
 def clarke_pivot_transfers(
     problem: Problem,
     weights: Weights,
@@ -56,15 +97,11 @@ def clarke_pivot_transfers(
     started = time.perf_counter()
     n = problem.n_agents
     pivot, source, messages, records, calls = np.zeros(n), [], [], [], 0
-    for i in range(n):
+    if n == 1:  # nobody else: the pivot is an empty sum
+        return Transfers(np.zeros(1), np.zeros(1), ("pipeline",), 0, Status.OK, (), (), time.perf_counter() - started)
+    runs = _leave_one_out_runs(problem, weights, allocation, variant, options, cache)
+    for i, loo in enumerate(runs):
         others_cost = float(np.sum(np.delete(allocation.reported_cost, i)))
-        if n == 1:  # nobody else: the pivot is an empty sum
-            pivot[i] = 0.0
-            source.append("pipeline")
-            continue
-        guess = allocation.trajectories.without(i) if options.loo_guess == "allocation" else None
-        loo_weights = [w for j, w in enumerate(weights) if j != i]
-        loo = allocate(problem.without(i), loo_weights, variant, options, cache, guess=guess)
         calls += loo.central_calls
         records += loo.records
         if not loo.ok:

@@ -1,0 +1,161 @@
+"""Stage 1 by sequential convex programming: the same central problem as a sequence of QPs.
+
+The separation constraints ``||p_i - p_j|| >= 2r + delta`` and ``||p_i - c_o|| >= rho_o + r + delta``
+keep points outside convex discs. Linearizing the distance at the current iterate ``z^l``,
+
+    h(z) = ||Delta(z)||  ->  h(z^l) + grad h(z^l)' (z - z^l) >= d,   i.e.  n^l' Delta(z) >= d,
+
+gives the tangent halfspace of the disc with normal ``n^l = Delta(z^l) / ||Delta(z^l)||``: an
+inner convex approximation of the feasible set (the convex-concave procedure). Each QP
+
+    min  c J(z)   s.t.  dynamics, bounds, tangent halfspaces at z^l
+
+therefore returns a trajectory that satisfies the *original* constraints, the cost decreases
+monotonically from the first feasible iterate, and the fixed points are KKT points of the
+Stage-1 NLP (Lipp and Boyd 2016; Morgan, Chung and Hadaegh 2014 use it for swarms). Every
+QP has the same sparsity, so one PIQP solver is built per shape and the matrices are passed
+per call. Same interface as :class:`planners.stage1.CentralNLP`.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from planners.bounds import trajectory_bounds
+from planners.cost import trajectory_cost
+from planners.layout import TrajectoryLayout
+from planners.problem import Dynamics, Problem
+from planners.results import SolveRecord, Stage1Result, TrajectorySet
+from planners.stage1 import CentralShape
+from planners.symbolic import (
+    dynamics_rows,
+    flatten_weights,
+    select,
+    trajectory_cost_expr,
+    weight_parameters,
+    weight_symbols_flat,
+)
+
+_PIQP_OPTIONS = {
+    "error_on_fail": False,
+    "print_time": False,
+    "piqp": {"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-10, "max_iter": 500},
+}
+#: tiny regularization inside the distance, so its gradient exists at coincident points
+_DISTANCE_EPS = 1e-12
+
+
+@dataclass(frozen=True)
+class SCPSettings:
+    """Stopping rule: ``|J^l - J^{l+1}| <= rtol max(1, |J^l|)`` and ``||z^{l+1} - z^l||_inf <= step_tol``."""
+
+    max_iterations: int = 40
+    rtol: float = 1e-7
+    step_tol: float = 0.05
+
+
+class CentralSCP:
+    """Stage 1 as a sequence of convex QPs (PIQP), built once per :class:`CentralShape`."""
+
+    def __init__(self, shape: CentralShape, settings: SCPSettings | None = None) -> None:
+        self.shape = shape
+        self.settings = settings or SCPSettings()
+        n, T = shape.n_agents, shape.horizon
+        self.layout = TrajectoryLayout(n, T)
+        z = ca.SX.sym("z", self.layout.size)
+        s_idx, u_idx = self.layout.state_index, self.layout.control_index
+
+        weights, cost = [], 0
+        for i in range(n):
+            goal, Q, Qf, R = weight_parameters(f"a{i}")
+            weights.append(weight_symbols_flat(goal, Q, Qf, R))
+            cost += trajectory_cost_expr(z, s_idx[i], u_idx[i], goal, Q, Qf, R)
+        centers = ca.SX.sym("obstacle_centers", 2, shape.n_obstacles)
+        clearances = ca.SX.sym("obstacle_clearances", shape.n_obstacles)  # rho + r + delta
+        pair_distance = ca.SX.sym("pair_distance")  # 2r + delta
+        cost_scale = ca.SX.sym("cost_scale")
+        params = ca.vertcat(*weights, ca.vec(centers), clearances, pair_distance, cost_scale)
+        f = cost_scale * cost
+
+        dynamics = ca.vertcat(*[dynamics_rows(z, s_idx[i], u_idx[i], Dynamics(dt=shape.dt)) for i in range(n)])
+        distance, required = [], []  # h(z) and the distance d it must keep
+        for k in range(1, T + 1):
+            p = [select(z, s_idx[i, k, :2]) for i in range(n)]
+            for i in range(n):
+                for j in range(i + 1, n):
+                    distance.append(ca.sqrt(ca.sumsqr(p[i] - p[j]) + _DISTANCE_EPS))
+                    required.append(pair_distance)
+                for o in range(shape.n_obstacles):
+                    distance.append(ca.sqrt(ca.sumsqr(p[i] - centers[:, o]) + _DISTANCE_EPS))
+                    required.append(clearances[o])
+        h, d = ca.vertcat(*distance), ca.vertcat(*required)
+        self._n_dynamics = dynamics.shape[0]
+
+        z_lin = ca.SX.sym("z_lin", self.layout.size)  # the linearization point z^l
+        H, grad = ca.hessian(f, z)  # f is quadratic: f(z) = z'Hz/2 + q'z + const
+        q = ca.substitute(grad - H @ z, z, ca.DM.zeros(z.shape))
+        jac_h = ca.jacobian(h, z)
+        A = ca.vertcat(ca.jacobian(dynamics, z), jac_h)
+        A_lin = ca.substitute(A, z, z_lin)
+        # tangent halfspaces: h(z^l) + J(z^l)(z - z^l) >= d   <=>   J(z^l) z >= d - h(z^l) + J(z^l) z^l
+        lower = ca.substitute(d - h + jac_h @ z, z, z_lin)
+        self._qp_data = ca.Function("stage1_qp_data", [z_lin, params], [ca.densify(q), A_lin, lower])
+        self._hessian = ca.Function("stage1_hessian", [params], [H])
+        self._objective = ca.Function("stage1_objective", [z, params], [f])
+        self._qp = ca.conic("stage1_qp", "piqp", {"h": H.sparsity(), "a": A.sparsity()}, _PIQP_OPTIONS)
+        self._n_rows = A.shape[0]
+
+    def solve(
+        self,
+        problem: Problem,
+        weights: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
+        guess: TrajectorySet,
+    ) -> Stage1Result:
+        """Iterate QPs from ``guess`` until the cost and the step settle."""
+        lbz, ubz = trajectory_bounds(self.layout, problem.agents, problem.dynamics)
+        z = np.clip(self.layout.pack(guess.states, guess.controls), lbz, ubz)
+        guess_cost = sum(
+            trajectory_cost(guess.states[i], guess.controls[i], a.goal, *weights[i])
+            for i, a in enumerate(problem.agents)
+        )
+        params = self._parameters(problem, weights, cost_scale=1.0 / max(guess_cost, 1.0))
+        hessian = self._hessian(params)
+        upper = np.concatenate([np.zeros(self._n_dynamics), np.full(self._n_rows - self._n_dynamics, np.inf)])
+        settings = self.settings
+        started = time.perf_counter()
+        objective, status, success, iterations = np.inf, "max_iterations", False, 0
+        for iterations in range(1, settings.max_iterations + 1):
+            q, A, lower = self._qp_data(z, params)
+            lower = np.concatenate([np.zeros(self._n_dynamics), np.asarray(lower).ravel()])
+            sol = self._qp(h=hessian, g=q, a=A, lba=lower, uba=upper, lbx=lbz, ubx=ubz, x0=z)
+            qp_status = str(self._qp.stats().get("return_status", "unknown"))
+            z_new = np.asarray(sol["x"]).ravel()
+            if not self._qp.stats().get("success", False) or not np.all(np.isfinite(z_new)):
+                status = f"qp_failed ({qp_status}) at iteration {iterations}"
+                break
+            new_objective = float(self._objective(z_new, params))
+            step = float(np.max(np.abs(z_new - z)))
+            settled = abs(objective - new_objective) <= settings.rtol * max(1.0, abs(new_objective))
+            z, objective = z_new, new_objective
+            if settled and step <= settings.step_tol:
+                status, success = "converged", True
+                break
+        seconds = time.perf_counter() - started
+        states, controls = self.layout.split(z)
+        true_objective = sum(
+            trajectory_cost(states[i], controls[i], a.goal, *weights[i]) for i, a in enumerate(problem.agents)
+        )
+        record = SolveRecord("stage1", success, status, iterations, seconds)
+        return Stage1Result(TrajectorySet(states, controls), float(true_objective), record)
+
+    def _parameters(self, problem: Problem, weights, cost_scale: float) -> np.ndarray:
+        flat = [flatten_weights(a.goal, *weights[i]) for i, a in enumerate(problem.agents)]
+        centers = np.array([o.center for o in problem.obstacles]).reshape(-1, 2).T
+        inflate = problem.radius + problem.separation_margin
+        clearances = np.array([o.radius + inflate for o in problem.obstacles])
+        pair = 2 * problem.radius + problem.separation_margin
+        return np.concatenate([*flat, centers.ravel(order="F"), clearances, [pair, cost_scale]])
