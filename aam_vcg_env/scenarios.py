@@ -200,8 +200,8 @@ def load(path: str | Path) -> Problem:
             data = json.loads(text)
         except json.JSONDecodeError as exc:
             raise ValidationError("scenario", f"{path} is not valid JSON ({exc})") from None
-    if isinstance(data, dict) and "scenario" in data and "agents" not in data:
-        data = data["scenario"]
+    if isinstance(data, dict) and isinstance(data.get("scenario"), dict):
+        data = data["scenario"]  # an outcome JSON: its scenario block
     return problem_from_dict(data)
 
 

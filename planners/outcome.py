@@ -68,7 +68,7 @@ class Outcome:
 
     # -- JSON ------------------------------------------------------------------------------------
     def to_dict(self, include_timings: bool = True) -> dict[str, Any]:
-        """The outcome JSON of DESIGN section 5 (NaN becomes ``null``)."""
+        """The outcome JSON of DESIGN section 5 (NaN and +-inf become ``null``: strict JSON)."""
         scalar = bool(np.all(self.multipliers[:, 0] == self.multipliers[:, 1]))
         multipliers = self.multipliers[:, 0].tolist() if scalar else self.multipliers.tolist()
         agents = [
@@ -105,19 +105,20 @@ class Outcome:
     def save_json(self, path: str | Path, include_timings: bool = True) -> Path:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(self.to_dict(include_timings), indent=1))
+        path.write_text(json.dumps(self.to_dict(include_timings), indent=1, allow_nan=False))
         return path
 
 
 def _num(value) -> float | None:
+    """A JSON number; NaN (not computed) and +-inf (e.g. no obstacle to clear) become ``null``."""
     value = float(value)
-    return None if math.isnan(value) else value
+    return value if math.isfinite(value) else None
 
 
 def _nested(arr: np.ndarray) -> list:
-    """Nested lists with NaN as ``None`` (JSON ``null``)."""
+    """Nested lists with non-finite entries as ``None`` (JSON ``null``)."""
     arr = np.asarray(arr, dtype=float)
-    return np.where(np.isnan(arr), None, arr).tolist()
+    return np.where(np.isfinite(arr), arr, None).tolist()
 
 
 def check_outcome_identities(data: dict[str, Any], rtol: float = 1e-9) -> list[str]:

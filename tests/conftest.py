@@ -228,3 +228,17 @@ def small_run(run_cache) -> Callable[..., planners.Outcome]:
         return run_cache.get(key, lambda: planners.run(problem, lam, variant, **options))
 
     return get
+
+
+@pytest.fixture(scope="session")
+def compact_run(run_cache) -> Callable[..., planners.Outcome]:
+    """``compact_run(variant, multipliers=None, n_agents=2, **options)``: the fast ``compact``
+    scenario (default report: the nominal profile, the last agent x100), once per session."""
+
+    def get(variant: str, multipliers=None, n_agents: int = 2, **options) -> planners.Outcome:
+        problem = scenarios.get("compact", n_agents=n_agents)
+        lam = scenarios.nominal_multipliers(n_agents) if multipliers is None else multipliers
+        key = f"compact{n_agents}-{variant}-{lam}" + "".join(f"-{k}={v}" for k, v in sorted(options.items()))
+        return run_cache.get(key, lambda: planners.run(problem, lam, variant, **options))
+
+    return get
