@@ -38,6 +38,12 @@ IPOPT_OPTIONS = {
     "ipopt.constr_viol_tol": 1e-8,
     "ipopt.max_iter": 3000,
     "ipopt.mu_strategy": "adaptive",
+    # MUMPS without its own (permuting) scaling and with AMF ordering: 2-3x faster per iteration
+    # and fewer iterations on this banded KKT; on the nominal and Monte Carlo cases it also ended
+    # at equal or lower objectives than the defaults (measured in benchmarks/README)
+    "ipopt.mumps_permuting_scaling": 0,
+    "ipopt.mumps_scaling": 0,
+    "ipopt.mumps_pivot_order": 2,
     "print_time": False,
 }
 ACCEPTED_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")

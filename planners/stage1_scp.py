@@ -40,22 +40,32 @@ from planners.symbolic import (
     weight_symbols_flat,
 )
 
-_PIQP_OPTIONS = {
-    "error_on_fail": False,
-    "print_time": False,
-    "piqp": {"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-10, "max_iter": 500},
-}
+
+def _piqp_options(eps: float) -> dict:
+    return {
+        "error_on_fail": False,
+        "print_time": False,
+        "piqp": {"verbose": False, "eps_abs": eps, "eps_rel": eps / 10, "max_iter": 500},
+    }
 #: tiny regularization inside the distance, so its gradient exists at coincident points
 _DISTANCE_EPS = 1e-12
 
 
 @dataclass(frozen=True)
 class SCPSettings:
-    """Stopping rule: ``|J^l - J^{l+1}| <= rtol max(1, |J^l|)`` and ``||z^{l+1} - z^l||_inf <= step_tol``."""
+    """Stopping rule: ``|J^l - J^{l+1}| <= rtol max(1, |J^l|)`` and every position moved less than
+    ``step_tol`` (m). The cost is flat along some control directions, so controls are not compared.
+
+    Early QPs are solved to ``coarse_eps`` until the cost changes by less than ``switch_rtol``;
+    the rest (and the returned solution) to ``fine_eps``.
+    """
 
     max_iterations: int = 40
     rtol: float = 1e-7
-    step_tol: float = 0.05
+    step_tol: float = 1e-2
+    coarse_eps: float = 1e-5
+    fine_eps: float = 1e-9
+    switch_rtol: float = 1e-4
 
 
 class CentralSCP:
@@ -106,7 +116,9 @@ class CentralSCP:
         self._qp_data = ca.Function("stage1_qp_data", [z_lin, params], [ca.densify(q), A_lin, lower])
         self._hessian = ca.Function("stage1_hessian", [params], [H])
         self._objective = ca.Function("stage1_objective", [z, params], [f])
-        self._qp = ca.conic("stage1_qp", "piqp", {"h": H.sparsity(), "a": A.sparsity()}, _PIQP_OPTIONS)
+        sparsity = {"h": H.sparsity(), "a": A.sparsity()}
+        self._coarse_qp = ca.conic("stage1_qp_coarse", "piqp", sparsity, _piqp_options(self.settings.coarse_eps))
+        self._fine_qp = ca.conic("stage1_qp_fine", "piqp", sparsity, _piqp_options(self.settings.fine_eps))
         self._n_rows = A.shape[0]
 
     def solve(
@@ -128,20 +140,25 @@ class CentralSCP:
         settings = self.settings
         started = time.perf_counter()
         objective, status, success, iterations = np.inf, "max_iterations", False, 0
+        qp = self._coarse_qp
+        positions = self.layout.state_index[..., :2].ravel()
         for iterations in range(1, settings.max_iterations + 1):
             q, A, lower = self._qp_data(z, params)
             lower = np.concatenate([np.zeros(self._n_dynamics), np.asarray(lower).ravel()])
-            sol = self._qp(h=hessian, g=q, a=A, lba=lower, uba=upper, lbx=lbz, ubx=ubz, x0=z)
-            qp_status = str(self._qp.stats().get("return_status", "unknown"))
+            sol = qp(h=hessian, g=q, a=A, lba=lower, uba=upper, lbx=lbz, ubx=ubz, x0=z)
             z_new = np.asarray(sol["x"]).ravel()
-            if not self._qp.stats().get("success", False) or not np.all(np.isfinite(z_new)):
-                status = f"qp_failed ({qp_status}) at iteration {iterations}"
+            if not qp.stats().get("success", False) or not np.all(np.isfinite(z_new)):
+                status = f"qp_failed ({qp.stats().get('return_status', 'unknown')}) at iteration {iterations}"
                 break
             new_objective = float(self._objective(z_new, params))
-            step = float(np.max(np.abs(z_new - z)))
-            settled = abs(objective - new_objective) <= settings.rtol * max(1.0, abs(new_objective))
+            change = abs(objective - new_objective) / max(1.0, abs(new_objective))
+            step = float(np.max(np.abs(z_new[positions] - z[positions])))
             z, objective = z_new, new_objective
-            if settled and step <= settings.step_tol:
+            if qp is self._coarse_qp:
+                if change <= settings.switch_rtol:
+                    qp = self._fine_qp
+                continue
+            if change <= settings.rtol and step <= settings.step_tol:
                 status, success = "converged", True
                 break
         seconds = time.perf_counter() - started
