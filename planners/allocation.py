@@ -94,6 +94,22 @@ def _corridor_qp(problem: Problem, cache: SolverCache, backend: str):
     return cache.corridor(shape)
 
 
+def with_ipopt_fallback(backend: str, solve):
+    """``solve(backend)``; if that QP fails with a QP backend, once more with IPOPT.
+
+    The QPs are convex and, with the bounded mixing, feasible by construction, so a PIQP failure
+    (e.g. its iteration limit) is numerical; IPOPT is slower but robust. The record then reads
+    ``ipopt after piqp (<piqp status>): <ipopt status>``.
+    """
+    result = solve(backend)
+    if result.record.success or backend == "ipopt":
+        return result
+    retry = solve("ipopt")
+    status = f"ipopt after {backend} ({result.record.return_status}): {retry.record.return_status}"
+    seconds = retry.record.seconds + result.record.seconds
+    return replace(retry, record=replace(retry.record, return_status=status, seconds=seconds))
+
+
 def claim_mixing(
     problem: Problem,
     weights: Weights,
@@ -111,21 +127,23 @@ def claim_mixing(
     n = problem.n_agents
     low, high = halfspaces.mixing_bounds(options.bounded_mixing)
     claimed = np.zeros_like(halfspaces.gap)
-    qp = _corridor_qp(problem, cache, options.qp_backend)
     records = []
     for a in range(n):
         others = [b for b in range(n) if b != a]
-        plan = qp.solve(
-            "stage2",
-            problem.agents[a],
-            problem.dynamics,
-            weights[a],
-            CorridorData.for_agent(halfspaces, a),
-            low[a, others],
-            high[a, others],
-            nominal.states[a],
-            nominal.controls[a],
-            tie_break=options.tie_break,
+        plan = with_ipopt_fallback(
+            options.qp_backend,
+            lambda backend, a=a, others=others: _corridor_qp(problem, cache, backend).solve(
+                "stage2",
+                problem.agents[a],
+                problem.dynamics,
+                weights[a],
+                CorridorData.for_agent(halfspaces, a),
+                low[a, others],
+                high[a, others],
+                nominal.states[a],
+                nominal.controls[a],
+                tie_break=options.tie_break,
+            ),
         )
         claimed[a, others] = plan.mixing
         records.append(plan.record)
@@ -155,22 +173,24 @@ def solve_in_corridors(
     Returns the trajectories, each agent's cost under ``weights`` and the solver records.
     """
     n, T = problem.n_agents, problem.horizon
-    qp = _corridor_qp(problem, cache, options.qp_backend)
     states, controls = np.zeros((n, T + 1, 4)), np.zeros((n, T, 2))
     costs, records = np.zeros(n), []
     for a in range(n):
         others = [b for b in range(n) if b != a]
         split = mixing[a, others]
-        plan = qp.solve(
-            stage,
-            problem.agents[a],
-            problem.dynamics,
-            weights[a],
-            CorridorData.for_agent(halfspaces, a),
-            split,
-            split,
-            guess.states[a],
-            guess.controls[a],
+        plan = with_ipopt_fallback(
+            options.qp_backend,
+            lambda backend, a=a, split=split: _corridor_qp(problem, cache, backend).solve(
+                stage,
+                problem.agents[a],
+                problem.dynamics,
+                weights[a],
+                CorridorData.for_agent(halfspaces, a),
+                split,
+                split,
+                guess.states[a],
+                guess.controls[a],
+            ),
         )
         states[a], controls[a], costs[a] = plan.states, plan.controls, plan.cost
         records.append(plan.record)
@@ -231,10 +251,14 @@ def allocate(
     if variant == "P3":
         mixing = even_mixing(halfspaces)
     elif variant == "P5":
-        shape = JointShape(n, problem.horizon, len(problem.obstacles), problem.dynamics.dt, options.qp_backend)
-        joint = cache.joint(shape).solve(
-            problem, weights, halfspaces, nominal, options.bounded_mixing, options.tie_break
-        )
+
+        def solve_joint(backend: str):
+            shape = JointShape(n, problem.horizon, len(problem.obstacles), problem.dynamics.dt, backend)
+            return cache.joint(shape).solve(
+                problem, weights, halfspaces, nominal, options.bounded_mixing, options.tie_break
+            )
+
+        joint = with_ipopt_fallback(options.qp_backend, solve_joint)
         records.append(joint.record)
         if not joint.record.success:
             msg = f"joint corridor QP failed ({joint.record.return_status})"

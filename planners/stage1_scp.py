@@ -47,6 +47,8 @@ def _piqp_options(eps: float) -> dict:
         "print_time": False,
         "piqp": {"verbose": False, "eps_abs": eps, "eps_rel": eps / 10, "max_iter": 500},
     }
+
+
 #: tiny regularization inside the distance, so its gradient exists at coincident points
 _DISTANCE_EPS = 1e-12
 

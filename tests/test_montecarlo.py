@@ -70,15 +70,11 @@ def test_montecarlo_sweep(montecarlo_run, seed, variant):
     check_outcome(montecarlo_run(seed, variant), problem)
 
 
-@pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="P5's joint corridor QP is feasible by construction (the Stage-1 nominal with any mu in "
-    "[r_c/d, 1 - r_c/d] satisfies every row) but PIQP stops at 'max iterations reached' on "
-    "paper-montecarlo seed 4, so the run ends corridor_failed (qp_backend='ipopt' solves it)",
-)
 def test_p5_joint_qp_solves_montecarlo_seed4(montecarlo_run):
+    """PIQP stops at its iteration limit on this joint QP; the IPOPT fallback solves it."""
     outcome = montecarlo_run(4, "P5")
+    joint = [r for r in outcome.solver_records if r.stage == "joint"]
+    assert joint and joint[0].return_status.startswith("ipopt after piqp"), joint
     assert outcome.status is planners.Status.OK, outcome.message
 
 
@@ -100,7 +96,7 @@ def stage1_step(seed: int, outcome: planners.Outcome):
 
 
 def test_montecarlo_seed0_step_towards_allocation_is_stage1_feasible(montecarlo_run):
-    """Precondition of the xfail below: the stepped point satisfies every Stage-1 constraint
+    """Precondition of the stationarity test below: the stepped point satisfies every Stage-1 constraint
     (pairwise 2r + delta, obstacles r + delta, bounds, dynamics, start and landing)."""
     outcome = montecarlo_run(0, "P4")
     assert outcome.ok, outcome.message
