@@ -71,10 +71,10 @@ def test_montecarlo_sweep(montecarlo_run, seed, variant):
 
 
 def test_p5_joint_qp_solves_montecarlo_seed4(montecarlo_run):
-    """PIQP stops at its iteration limit on this joint QP; the IPOPT fallback solves it."""
+    """PIQP once stopped at its iteration limit here (before the IPOPT fallback of the QPs and the
+    MUMPS settings of Stage 1); the joint QP is feasible by construction, so the run must be ok."""
     outcome = montecarlo_run(4, "P5")
-    joint = [r for r in outcome.solver_records if r.stage == "joint"]
-    assert joint and joint[0].return_status.startswith("ipopt after piqp"), joint
+    assert outcome.status is planners.Status.OK, outcome.message
     assert outcome.status is planners.Status.OK, outcome.message
 
 
