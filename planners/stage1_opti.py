@@ -3,7 +3,7 @@
 This is how a reader of the paper would first code the central NLP, and it is the baseline
 the benchmarks time side by side with :class:`planners.stage1.CentralNLP` (the same problem
 built once per shape, parametrized, and started from the documented guess). Same constraints,
-same IPOPT tolerances; the start is the straight line from start to goal, as a cold start.
+same IPOPT tolerances (IPOPT's defaults otherwise); the start is the straight line from start to goal, as a cold start.
 
     min  sum_i J_i(X_i, U_i; theta~_i)
     s.t. x_{i,k+1} = A x_{i,k} + B u_{i,k}, |v| <= v_max, |u| <= u_max,
@@ -21,7 +21,10 @@ import numpy as np
 from planners.cost import trajectory_cost
 from planners.problem import Problem
 from planners.results import SolveRecord, Stage1Result, TrajectorySet
-from planners.stage1 import ACCEPTED_STATUSES, IPOPT_OPTIONS
+from planners.stage1 import ACCEPTED_STATUSES
+
+#: IPOPT as a reader would call it: the same tolerances, otherwise IPOPT's defaults
+BASELINE_IPOPT_OPTIONS = {"print_level": 0, "sb": "yes", "tol": 1e-8, "constr_viol_tol": 1e-8, "max_iter": 3000}
 
 
 def solve_stage1_opti(problem: Problem, weights: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> Stage1Result:
@@ -58,7 +61,7 @@ def solve_stage1_opti(problem: Problem, weights: list[tuple[np.ndarray, np.ndarr
                 clearance = o.radius + problem.radius + problem.separation_margin
                 opti.subject_to(ca.sumsqr(X[i][:2, k] - ca.DM(o.center)) >= clearance**2)
     opti.minimize(cost)
-    opti.solver("ipopt", {k: v for k, v in IPOPT_OPTIONS.items() if not k.startswith("ipopt.")}, _ipopt_only())
+    opti.solver("ipopt", {"print_time": False}, BASELINE_IPOPT_OPTIONS)
     try:
         sol = opti.solve()
         status = sol.stats()["return_status"]
@@ -73,7 +76,3 @@ def solve_stage1_opti(problem: Problem, weights: list[tuple[np.ndarray, np.ndarr
     iterations = int(opti.stats().get("iter_count", -1))
     record = SolveRecord("stage1_opti", status in ACCEPTED_STATUSES, str(status), iterations, seconds)
     return Stage1Result(TrajectorySet(states, controls), float(objective), record)
-
-
-def _ipopt_only() -> dict:
-    return {k.removeprefix("ipopt."): v for k, v in IPOPT_OPTIONS.items() if k.startswith("ipopt.")}

@@ -1,0 +1,87 @@
+"""The fast paths against the straightforward ones: same or better objectives, feasible, safe,
+and identical numbers with process-parallel leave-one-out runs. (Speed is in benchmarks/.)"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import planners
+from aam_vcg_env import scenarios
+from planners.allocation import solve_stage1
+from planners.problem import as_report_multipliers, reported_weights
+from planners.safety import check_safety, pairwise_min_distance
+from planners.stage1_opti import solve_stage1_opti
+
+
+@pytest.fixture(scope="module")
+def compact3():
+    problem = scenarios.get("compact", n_agents=3)
+    lam = as_report_multipliers([1.0, 1.0, 100.0], 3)
+    weights = [reported_weights(a, lam[i]) for i, a in enumerate(problem.agents)]
+    return problem, weights
+
+
+@pytest.fixture(scope="module")
+def baseline(compact3):
+    problem, weights = compact3
+    return solve_stage1_opti(problem, weights)
+
+
+def stage1_feasible(problem, result) -> None:
+    states, controls = result.trajectories.states, result.trajectories.controls
+    delta = problem.separation_margin
+    assert pairwise_min_distance(states[..., :2]) >= 2 * problem.radius + delta - 1e-6
+    report = check_safety(problem, states, controls, tol=1e-6)
+    assert report.safe, report.violations
+
+
+def test_opti_baseline_solves_and_is_feasible(compact3, baseline):
+    problem, _ = compact3
+    assert baseline.record.success, baseline.record
+    stage1_feasible(problem, baseline)
+
+
+LOCAL_OPTIMUM = pytest.mark.xfail(
+    strict=True,
+    reason="known limitation: from the documented staggered guess IPOPT ends in a local optimum 0.74 % "
+    "above the Opti cold start on compact-3 (SCP from the same guess finds the better one)",
+)
+
+
+@pytest.mark.parametrize("solver", [pytest.param("ipopt", marks=LOCAL_OPTIMUM), "scp"])
+def test_stage1_agrees_with_the_baseline(compact3, baseline, solver):
+    """Within 0.1 % of the straightforward Opti solve, or better (both are local solvers)."""
+    problem, weights = compact3
+    fast = solve_stage1(problem, weights, planners.SolverCache(), solver=solver)
+    assert fast.record.success, fast.record
+    stage1_feasible(problem, fast)
+    assert fast.objective <= baseline.objective * (1 + 1e-3), (fast.objective, baseline.objective)
+
+
+def test_scp_matches_ipopt_on_the_nominal_case():
+    problem = scenarios.get("paper-nominal")
+    lam = as_report_multipliers(scenarios.nominal_multipliers(), 3)
+    weights = [reported_weights(a, lam[i]) for i, a in enumerate(problem.agents)]
+    cache = planners.SolverCache()
+    ipopt = solve_stage1(problem, weights, cache, solver="ipopt")
+    scp = solve_stage1(problem, weights, cache, solver="scp")
+    assert scp.record.return_status == "converged"
+    stage1_feasible(problem, scp)
+    assert abs(scp.objective - ipopt.objective) <= 1e-3 * abs(ipopt.objective)
+
+
+def test_workers_give_identical_numbers():
+    problem = scenarios.get("compact", n_agents=3)
+    serial = planners.run(problem, [1, 1, 100], "P4")
+    parallel = planners.run(problem, [1, 1, 100], "P4", workers=2)
+    assert parallel.ok and serial.ok
+    np.testing.assert_array_equal(parallel.transfer, serial.transfer)
+    np.testing.assert_array_equal(parallel.pivot_cost, serial.pivot_cost)
+    np.testing.assert_array_equal(parallel.states, serial.states)
+    assert parallel.central_calls == serial.central_calls
+
+
+def test_workers_validated():
+    with pytest.raises(planners.ValidationError, match="workers"):
+        planners.run(scenarios.get("compact", n_agents=2), [1, 1], "P4", workers=0)
