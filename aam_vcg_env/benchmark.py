@@ -84,7 +84,7 @@ def bench_agents(n_agents: int, repeats: int = 3, baseline: bool = True, options
     weights = [
         reported_weights(a, m) for a, m in zip(problem.agents, as_report_multipliers(lam, n_agents), strict=True)
     ]
-    stage1_solver = options.get("stage1_solver", "ipopt")
+    stage1_solver = options.get("stage1_solver", planners.MechanismOptions().stage1_solver)
     stage1 = solve_stage1(problem, weights, cache, solver=stage1_solver)
     baseline_s, gap = float("nan"), float("nan")
     if baseline:

@@ -126,7 +126,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="time the P4 mechanism per agent count next to a straightforward baseline")
     bench.add_argument("--agents", default="3,5", help="agent counts, e.g. 2,3,4,5,6,7,8,9,10 (default 3,5)")
     bench.add_argument("--repeats", type=int, default=3, help="timed runs per agent count (median)")
-    bench.add_argument("--stage1-solver", default="ipopt", choices=("ipopt", "scp"), help="Stage-1 solver timed")
+    bench.add_argument("--stage1-solver", default="scp", choices=("scp", "ipopt"), help="Stage-1 solver timed")
     bench.add_argument("--workers", type=int, default=1, help="processes for the leave-one-out pipelines")
     bench.add_argument("--no-baseline", action="store_true", help="skip the Opti baseline (slow for large N)")
     bench.add_argument("--json", default=None, help="write the benchmark JSON here")

@@ -51,9 +51,9 @@ def outcome_summary(outcome: planners.Outcome) -> str:
     return "\n".join(lines)
 
 
-def _render(table: Table) -> str:
+def _render(table: Table, width: int = 110) -> str:
     buffer = io.StringIO()
-    Console(file=buffer, width=110, force_terminal=False, color_system=None).print(table)
+    Console(file=buffer, width=width, force_terminal=False, color_system=None).print(table)
     return buffer.getvalue().rstrip()
 
 
@@ -85,4 +85,4 @@ def bench_table(report: dict) -> str:
             "-" if row["paper_central_s"] is None else f"{row['paper_central_s']:g}",
             "-" if row["paper_agent_s"] is None else f"{row['paper_agent_s']:g}",
         )
-    return _render(table)
+    return _render(table, width=180)

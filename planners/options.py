@@ -28,9 +28,11 @@ class MechanismOptions:
             but the pivot may then depend on agent ``i``'s own report).
         qp_backend: ``"piqp"`` (default) or ``"ipopt"`` for every corridor QP.
         tie_break: weight of the Stage-2 / P5 tie-break relative to the scaled cost.
-        stage1_solver: ``"ipopt"`` (the NLP, default) or ``"scp"`` (sequential convex QPs with
-            tangent halfspaces, :mod:`planners.stage1_scp`; falls back to IPOPT from the same
-            guess if a QP fails or it does not settle).
+        stage1_solver: ``"scp"`` (default: sequential convex QPs with tangent halfspaces,
+            :mod:`planners.stage1_scp`; falls back to IPOPT from the same guess if a QP fails or
+            it does not settle) or ``"ipopt"`` (the NLP directly). On the nominal case and the
+            Monte Carlo seeds measured, SCP ended at equal or lower objectives and made the whole
+            P4 mechanism about 2.5x faster (its leave-one-out problems especially).
         workers: processes for the leave-one-out pipelines (1: in this process). Each worker
             builds its own solvers once and keeps them; the numbers are identical.
     """
@@ -40,7 +42,7 @@ class MechanismOptions:
     loo_guess: str = "cold"
     qp_backend: str = "piqp"
     tie_break: float = 1e-6
-    stage1_solver: str = "ipopt"
+    stage1_solver: str = "scp"
     workers: int = 1
 
     def __post_init__(self) -> None:

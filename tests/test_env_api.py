@@ -30,7 +30,12 @@ from aam_vcg_env.rewards import utility_scale
 COMPACT = {"scenario": "compact", "n_agents": 2}
 INFO_KEYS = {"true_cost", "reported_cost", "pivot_cost", "transfer", "utility", "multiplier", "status", "safe"}
 #: compact(3) under P4 with the paper's unbounded mixing: the final re-solve is infeasible (a real failure)
-FAILING = {"scenario": "compact", "n_agents": 3, "variant": "P4", "mechanism_options": {"bounded_mixing": False}}
+FAILING = {
+    "scenario": "compact",
+    "n_agents": 3,
+    "variant": "P4",
+    "mechanism_options": {"bounded_mixing": False, "stage1_solver": "ipopt"},
+}
 
 
 def make(**overrides) -> LandingParallelEnv:
