@@ -57,6 +57,69 @@ class CentralShape:
     dt: float
 
 
+@dataclass(frozen=True, eq=False)
+class CentralSymbols:
+    """The symbols of the central problem shared by the NLP and the SCP solver.
+
+    ``params = [goal_i, vec Q~_i, vec Qf~_i, vec R~_i (each agent), vec centers, clearances,
+    pair_distance, cost_scale]`` (:func:`central_parameters` gives the numbers);
+    ``cost = sum_i J_i(z; theta~_i)`` (unscaled).
+    """
+
+    z: ca.SX
+    cost: ca.SX
+    params: ca.SX
+    centers: ca.SX  # (2, n_obstacles)
+    clearances: ca.SX  # rho_o + r + delta
+    pair_distance: ca.SX  # 2r + delta
+    cost_scale: ca.SX
+
+    @classmethod
+    def build(cls, layout: TrajectoryLayout, n_obstacles: int) -> CentralSymbols:
+        z = ca.SX.sym("z", layout.size)
+        s_idx, u_idx = layout.state_index, layout.control_index
+        weights, cost = [], 0
+        for i in range(layout.n_agents):
+            goal, Q, Qf, R = weight_parameters(f"a{i}")
+            weights.append(weight_symbols_flat(goal, Q, Qf, R))
+            cost += trajectory_cost_expr(z, s_idx[i], u_idx[i], goal, Q, Qf, R)
+        centers = ca.SX.sym("obstacle_centers", 2, n_obstacles)
+        clearances = ca.SX.sym("obstacle_clearances", n_obstacles)
+        pair_distance = ca.SX.sym("pair_distance")
+        cost_scale = ca.SX.sym("cost_scale")
+        params = ca.vertcat(*weights, ca.vec(centers), clearances, pair_distance, cost_scale)
+        return cls(z, cost, params, centers, clearances, pair_distance, cost_scale)
+
+
+def central_parameters(problem: Problem, weights, cost_scale: float) -> np.ndarray:
+    """The numbers of :attr:`CentralSymbols.params` for ``problem`` with reported ``weights``."""
+    flat = [flatten_weights(a.goal, *weights[i]) for i, a in enumerate(problem.agents)]
+    centers = np.array([o.center for o in problem.obstacles]).reshape(-1, 2).T
+    inflate = problem.radius + problem.separation_margin
+    clearances = np.array([o.radius + inflate for o in problem.obstacles])
+    pair = 2 * problem.radius + problem.separation_margin
+    return np.concatenate([*flat, centers.ravel(order="F"), clearances, [pair, cost_scale]])
+
+
+def total_cost(problem: Problem, weights, trajectories: TrajectorySet) -> float:
+    """``sum_i J_i(X_i, U_i; weights_i)``."""
+    return float(
+        sum(
+            trajectory_cost(trajectories.states[i], trajectories.controls[i], a.goal, *weights[i])
+            for i, a in enumerate(problem.agents)
+        )
+    )
+
+
+def central_start(layout: TrajectoryLayout, problem: Problem, weights, guess: TrajectorySet):
+    """``(lbz, ubz, z0, params)``: the bounds, the guess clipped into them, and the parameters
+    with the cost scaled by ``1 / J(guess)`` (order one at the start)."""
+    lbz, ubz = trajectory_bounds(layout, problem.agents, problem.dynamics)
+    z0 = np.clip(layout.pack(guess.states, guess.controls), lbz, ubz)
+    params = central_parameters(problem, weights, cost_scale=1.0 / max(total_cost(problem, weights, guess), 1.0))
+    return lbz, ubz, z0, params
+
+
 class CentralNLP:
     """The Stage-1 NLP for one shape, built once; call :meth:`solve` per problem."""
 
@@ -64,20 +127,11 @@ class CentralNLP:
         self.shape = shape
         n, T = shape.n_agents, shape.horizon
         self.layout = TrajectoryLayout(n, T)
-        z = ca.SX.sym("z", self.layout.size)
+        sym = CentralSymbols.build(self.layout, shape.n_obstacles)
+        z, cost, params, cost_scale = sym.z, sym.cost, sym.params, sym.cost_scale
+        centers, clearances, pair_distance = sym.centers, sym.clearances, sym.pair_distance
         s_idx, u_idx = self.layout.state_index, self.layout.control_index
         dyn = Dynamics(dt=shape.dt)
-
-        weights, cost = [], 0
-        for i in range(n):
-            goal, Q, Qf, R = weight_parameters(f"a{i}")
-            weights.append(weight_symbols_flat(goal, Q, Qf, R))
-            cost += trajectory_cost_expr(z, s_idx[i], u_idx[i], goal, Q, Qf, R)
-        centers = ca.SX.sym("obstacle_centers", 2, shape.n_obstacles)
-        clearances = ca.SX.sym("obstacle_clearances", shape.n_obstacles)  # rho + r + delta
-        pair_distance = ca.SX.sym("pair_distance")  # 2r + delta
-        cost_scale = ca.SX.sym("cost_scale")
-        params = ca.vertcat(*weights, ca.vec(centers), clearances, pair_distance, cost_scale)
 
         g, lbg = [], []
         for i in range(n):
@@ -108,13 +162,7 @@ class CentralNLP:
         guess: TrajectorySet,
     ) -> Stage1Result:
         """Solve for ``problem`` with reported ``weights[i] = (Q~, Qf~, R~)`` from ``guess``."""
-        lbz, ubz = trajectory_bounds(self.layout, problem.agents, problem.dynamics)
-        z0 = np.clip(self.layout.pack(guess.states, guess.controls), lbz, ubz)
-        guess_cost = sum(
-            trajectory_cost(guess.states[i], guess.controls[i], a.goal, *weights[i])
-            for i, a in enumerate(problem.agents)
-        )
-        params = self._parameters(problem, weights, cost_scale=1.0 / max(guess_cost, 1.0))
+        lbz, ubz, z0, params = central_start(self.layout, problem, weights, guess)
         started = time.perf_counter()
         sol = self._solver(x0=z0, p=params, lbx=lbz, ubx=ubz, lbg=self._lbg, ubg=self._ubg)
         seconds = time.perf_counter() - started
@@ -122,17 +170,7 @@ class CentralNLP:
         status = str(stats.get("return_status", "unknown"))
         z = np.asarray(sol["x"]).ravel()
         states, controls = self.layout.split(z)
-        objective = sum(
-            trajectory_cost(states[i], controls[i], a.goal, *weights[i]) for i, a in enumerate(problem.agents)
-        )
+        objective = total_cost(problem, weights, TrajectorySet(states, controls))
         success = status in ACCEPTED_STATUSES and bool(np.all(np.isfinite(z)))
         record = SolveRecord("stage1", success, status, int(stats.get("iter_count", -1)), seconds)
         return Stage1Result(TrajectorySet(states, controls), float(objective), record)
-
-    def _parameters(self, problem: Problem, weights, cost_scale: float) -> np.ndarray:
-        flat = [flatten_weights(a.goal, *weights[i]) for i, a in enumerate(problem.agents)]
-        centers = np.array([o.center for o in problem.obstacles]).reshape(-1, 2).T
-        inflate = problem.radius + problem.separation_margin
-        clearances = np.array([o.radius + inflate for o in problem.obstacles])
-        pair = 2 * problem.radius + problem.separation_margin
-        return np.concatenate([*flat, centers.ravel(order="F"), clearances, [pair, cost_scale]])

@@ -25,19 +25,13 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from planners.bounds import trajectory_bounds
-from planners.cost import trajectory_cost
 from planners.layout import TrajectoryLayout
 from planners.problem import Dynamics, Problem
 from planners.results import SolveRecord, Stage1Result, TrajectorySet
-from planners.stage1 import CentralShape
+from planners.stage1 import CentralShape, CentralSymbols, central_start, total_cost
 from planners.symbolic import (
     dynamics_rows,
-    flatten_weights,
     select,
-    trajectory_cost_expr,
-    weight_parameters,
-    weight_symbols_flat,
 )
 
 
@@ -78,20 +72,16 @@ class CentralSCP:
         self.settings = settings or SCPSettings()
         n, T = shape.n_agents, shape.horizon
         self.layout = TrajectoryLayout(n, T)
-        z = ca.SX.sym("z", self.layout.size)
+        sym = CentralSymbols.build(self.layout, shape.n_obstacles)
+        z, params, centers, clearances, pair_distance = (
+            sym.z,
+            sym.params,
+            sym.centers,
+            sym.clearances,
+            sym.pair_distance,
+        )
         s_idx, u_idx = self.layout.state_index, self.layout.control_index
-
-        weights, cost = [], 0
-        for i in range(n):
-            goal, Q, Qf, R = weight_parameters(f"a{i}")
-            weights.append(weight_symbols_flat(goal, Q, Qf, R))
-            cost += trajectory_cost_expr(z, s_idx[i], u_idx[i], goal, Q, Qf, R)
-        centers = ca.SX.sym("obstacle_centers", 2, shape.n_obstacles)
-        clearances = ca.SX.sym("obstacle_clearances", shape.n_obstacles)  # rho + r + delta
-        pair_distance = ca.SX.sym("pair_distance")  # 2r + delta
-        cost_scale = ca.SX.sym("cost_scale")
-        params = ca.vertcat(*weights, ca.vec(centers), clearances, pair_distance, cost_scale)
-        f = cost_scale * cost
+        f = sym.cost_scale * sym.cost
 
         dynamics = ca.vertcat(*[dynamics_rows(z, s_idx[i], u_idx[i], Dynamics(dt=shape.dt)) for i in range(n)])
         distance, required = [], []  # h(z) and the distance d it must keep
@@ -130,13 +120,7 @@ class CentralSCP:
         guess: TrajectorySet,
     ) -> Stage1Result:
         """Iterate QPs from ``guess`` until the cost and the step settle."""
-        lbz, ubz = trajectory_bounds(self.layout, problem.agents, problem.dynamics)
-        z = np.clip(self.layout.pack(guess.states, guess.controls), lbz, ubz)
-        guess_cost = sum(
-            trajectory_cost(guess.states[i], guess.controls[i], a.goal, *weights[i])
-            for i, a in enumerate(problem.agents)
-        )
-        params = self._parameters(problem, weights, cost_scale=1.0 / max(guess_cost, 1.0))
+        lbz, ubz, z, params = central_start(self.layout, problem, weights, guess)
         hessian = self._hessian(params)
         upper = np.concatenate([np.zeros(self._n_dynamics), np.full(self._n_rows - self._n_dynamics, np.inf)])
         settings = self.settings
@@ -165,16 +149,6 @@ class CentralSCP:
                 break
         seconds = time.perf_counter() - started
         states, controls = self.layout.split(z)
-        true_objective = sum(
-            trajectory_cost(states[i], controls[i], a.goal, *weights[i]) for i, a in enumerate(problem.agents)
-        )
+        true_objective = total_cost(problem, weights, TrajectorySet(states, controls))
         record = SolveRecord("stage1", success, status, iterations, seconds)
         return Stage1Result(TrajectorySet(states, controls), float(true_objective), record)
-
-    def _parameters(self, problem: Problem, weights, cost_scale: float) -> np.ndarray:
-        flat = [flatten_weights(a.goal, *weights[i]) for i, a in enumerate(problem.agents)]
-        centers = np.array([o.center for o in problem.obstacles]).reshape(-1, 2).T
-        inflate = problem.radius + problem.separation_margin
-        clearances = np.array([o.radius + inflate for o in problem.obstacles])
-        pair = 2 * problem.radius + problem.separation_margin
-        return np.concatenate([*flat, centers.ravel(order="F"), clearances, [pair, cost_scale]])
