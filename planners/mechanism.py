@@ -15,7 +15,7 @@ from planners.results import TrajectorySet
 from planners.safety import check_safety
 from planners.solver_cache import SolverCache, default_cache
 from planners.status import Status
-from planners.transfers import clarke_pivot_transfers
+from planners.transfers import clarke_pivot_transfers, submit_leave_one_out
 
 
 def run(
@@ -55,17 +55,20 @@ def run(
 
     true_weights = [(a.Q, a.Qf, a.R) for a in problem.agents]
     reported = [reported_weights(a, lam[i]) for i, a in enumerate(problem.agents)]
+    loo_futures = submit_leave_one_out(problem, reported, variant, opts)  # None unless workers > 1
     allocation = allocate(problem, reported, variant, opts, cache)
     timings = {f"{k}_s": v for k, v in allocation.timings.items()}
     n = problem.n_agents
     if not allocation.ok:
+        for future in loo_futures or ():
+            future.cancel()  # no transfers without an allocation (a running one finishes unused)
         return _failed_outcome(problem, variant, lam, allocation, timings, started)
 
     if variant == "P1":
         pivot, transfer, source = np.full(n, np.nan), np.zeros(n), ()
         calls, status, messages, records = allocation.central_calls, Status.OK, [], ()
     else:
-        tr = clarke_pivot_transfers(problem, reported, allocation, variant, opts, cache)
+        tr = clarke_pivot_transfers(problem, reported, allocation, variant, opts, cache, loo_futures)
         pivot, transfer, source = tr.pivot_cost, tr.transfer, tr.pivot_source
         calls, status, messages, records = (
             allocation.central_calls + tr.central_calls,

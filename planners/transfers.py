@@ -70,14 +70,29 @@ def worker_pool(workers: int) -> ProcessPoolExecutor:
     return _POOLS[workers]
 
 
-def _leave_one_out_runs(problem, weights, allocation, variant, options, cache) -> list[Allocation]:
+def submit_leave_one_out(problem: Problem, weights: Weights, variant: str, options: MechanismOptions):
+    """Start the leave-one-out pipelines in worker processes before the allocation is computed.
+
+    With cold leave-one-out guesses they do not depend on the allocation, so the full pipeline
+    (in this process) and the ``N`` leave-one-out pipelines (in ``workers`` processes) overlap.
+    Returns the futures, or None when they must run after the allocation (``workers == 1``,
+    ``loo_guess == "allocation"``, a single agent, or P1, which has no transfers).
+    """
+    if options.workers <= 1 or options.loo_guess != "cold" or problem.n_agents < 2 or variant == "P1":
+        return None
+    pool = worker_pool(options.workers)
+    # each worker process uses its own process-wide solver cache; results are identical
+    return [pool.submit(leave_one_out, problem, weights, i, variant, options) for i in range(problem.n_agents)]
+
+
+def _leave_one_out_runs(problem, weights, allocation, variant, options, cache, futures) -> list[Allocation]:
     n = problem.n_agents
+    if futures is not None:
+        return [f.result() for f in futures]
     if options.workers <= 1:
         return [leave_one_out(problem, weights, i, variant, options, cache, allocation) for i in range(n)]
-    # each worker process uses its own process-wide solver cache; results are identical
     pool = worker_pool(options.workers)
-    guess_source = allocation if options.loo_guess == "allocation" else None
-    futures = [pool.submit(leave_one_out, problem, weights, i, variant, options, None, guess_source) for i in range(n)]
+    futures = [pool.submit(leave_one_out, problem, weights, i, variant, options, None, allocation) for i in range(n)]
     return [f.result() for f in futures]
 
 
@@ -88,6 +103,7 @@ def clarke_pivot_transfers(
     variant: str,
     options: MechanismOptions,
     cache: SolverCache,
+    futures=None,
 ) -> Transfers:
     """Transfers of an ok ``allocation``, re-running ``variant``'s pipeline without each agent.
 
@@ -99,7 +115,7 @@ def clarke_pivot_transfers(
     pivot, source, messages, records, calls = np.zeros(n), [], [], [], 0
     if n == 1:  # nobody else: the pivot is an empty sum
         return Transfers(np.zeros(1), np.zeros(1), ("pipeline",), 0, Status.OK, (), (), time.perf_counter() - started)
-    runs = _leave_one_out_runs(problem, weights, allocation, variant, options, cache)
+    runs = _leave_one_out_runs(problem, weights, allocation, variant, options, cache, futures)
     for i, loo in enumerate(runs):
         others_cost = float(np.sum(np.delete(allocation.reported_cost, i)))
         calls += loo.central_calls
