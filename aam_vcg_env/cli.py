@@ -2,10 +2,15 @@
 
     aam-vcg run [--scenario NAME|FILE] [--variant P4] [--multipliers 1,1,100] [--json FILE] [--plots DIR]
     aam-vcg bench [--agents 3,5] [--repeats 3] [--json FILE]
+    aam-vcg sweep [--scenario S] [--variants P1,P4] [--agent I] [--multipliers LOGSPACE(-2,2,9)] [--out DIR]
+    aam-vcg montecarlo [--runs 70] [--seed 0] [--variants P1,P2,P3,P4,P5] [--workers N] [--out DIR]
+    aam-vcg probe [--scenarios 5] [--variants P4] [--out DIR]
+    aam-vcg report [RESULTS_DIR]
 
 With no options ``aam-vcg run`` runs the paper's nominal case (agent 3 misreports x100, P4)
 and writes ``results/outcome.json`` and the figures into ``results/``. Bad input ends with one
-readable line on stderr and exit status 2.
+readable line on stderr and exit status 2. The study commands (:mod:`aam_vcg_env.studies`,
+docs/studies.md) write into a results directory and resume from its store.
 """
 
 from __future__ import annotations
@@ -131,6 +136,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--no-baseline", action="store_true", help="skip the Opti baseline (slow for large N)")
     bench.add_argument("--json", default=None, help="write the benchmark JSON here")
     bench.set_defaults(handler=_bench)
+
+    from aam_vcg_env.studies.cli import add_study_commands
+
+    add_study_commands(sub)
     return parser
 
 

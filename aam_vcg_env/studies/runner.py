@@ -1,0 +1,132 @@
+"""Run a study's tasks: look them up in the store, compute the missing ones, commit each as it ends.
+
+:class:`StudyRunner` ties a :class:`~aam_vcg_env.studies.store.ResultStore`, an executor (created
+only when some task is missing, so a finished study starts no worker) and a progress display.
+
+- :meth:`StudyRunner.run_batch` runs a list of tasks (duplicates by key run once) and returns
+  ``{key: result}``; results are stored in completion order, each in its own transaction.
+- :meth:`StudyRunner.evaluate` runs one task and waits for it; it is thread-safe, so adaptive
+  searches (the probe's best-response refinement) run as threads that share the executor.
+
+``computed`` and ``cached`` count the tasks this runner sent to the executor and found in the
+store; a re-run of a finished study has ``computed == 0``.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable, Sequence
+from concurrent.futures import Future, as_completed
+from concurrent.futures.process import BrokenProcessPool
+from typing import Any
+
+from aam_vcg_env.studies.progress import QuietProgress
+from aam_vcg_env.studies.store import ResultStore
+from aam_vcg_env.studies.tasks import Task, execute_task
+
+
+class StudyRunner:
+    def __init__(self, store: ResultStore, executor_factory: Callable[[], Any], progress=None) -> None:
+        self.store = store
+        self._executor_factory = executor_factory
+        self._executor = None
+        self.progress = progress or QuietProgress()
+        self.computed = 0
+        self.cached = 0
+        self._lock = threading.Lock()
+        self._inflight: dict[str, Future] = {}
+        self._memo: dict[str, dict[str, Any]] = {}
+
+    # -- executor --------------------------------------------------------------------------------
+    def executor(self):
+        with self._lock:
+            if self._executor is None:
+                self._executor = self._executor_factory()
+            return self._executor
+
+    @property
+    def workers(self) -> int:
+        return 1 if self._executor is None else int(self._executor.workers)
+
+    def close(self, cancel: bool = False) -> None:
+        if self._executor is not None:
+            self._executor.shutdown(cancel=cancel)
+            self._executor = None
+
+    def __enter__(self) -> StudyRunner:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.close(cancel=exc_type is not None)
+
+    # -- running ---------------------------------------------------------------------------------
+    def _record(self, task: Task, result: dict[str, Any]) -> dict[str, Any]:
+        self.store.put(task, result)
+        clean = {k: v for k, v in result.items() if k not in ("elapsed_s", "worker")}
+        with self._lock:
+            self._memo[task.key] = clean
+            self.computed += 1
+        return clean
+
+    def run_batch(self, tasks: Sequence[Task], description: str = "tasks") -> dict[str, dict[str, Any]]:
+        """Every task's result (stored or computed now), keyed by task key."""
+        unique = list({t.key: t for t in tasks}.values())
+        done = self.store.finished(t.key for t in unique)
+        with self._lock:
+            self.cached += len(done)
+            self._memo.update(done)
+        todo = [t for t in unique if t.key not in done]
+        self.progress.start(description, total=len(unique), completed=len(done))
+        try:
+            if todo:
+                executor = self.executor()
+                futures = {executor.submit(execute_task, t.to_dict()): t for t in todo}
+                try:
+                    for future in as_completed(futures):
+                        task = futures[future]
+                        done[task.key] = self._record(task, future.result())
+                        self.progress.advance()
+                except BrokenProcessPool as exc:
+                    raise RuntimeError(
+                        f"a worker process died ({exc}); {len(self.store)} finished tasks are kept in "
+                        f"{self.store.path}, re-run the same command to resume"
+                    ) from None
+        finally:
+            self.progress.stop()
+        return done
+
+    def evaluate(self, task: Task, advance: bool = True) -> dict[str, Any]:
+        """One task's result, from memory, the store, or computed now (thread-safe, waits).
+
+        ``advance``: count a computed task on the progress display (callers that count their
+        evaluations themselves pass False)."""
+        key = task.key
+        with self._lock:
+            if key in self._memo:
+                return self._memo[key]
+            future = self._inflight.get(key)
+            owner = future is None
+            if owner:
+                future = self._inflight[key] = Future()
+        if not owner:
+            return future.result()
+        try:
+            stored = self.store.finished([key]).get(key)
+            if stored is not None:
+                with self._lock:
+                    self._memo[key] = stored
+                    self.cached += 1
+                result = stored
+            else:
+                raw = self.executor().submit(execute_task, task.to_dict()).result()
+                result = self._record(task, raw)
+                if advance:
+                    self.progress.advance()
+            future.set_result(result)
+            return result
+        except BaseException as exc:
+            future.set_exception(exc)
+            raise
+        finally:
+            with self._lock:
+                self._inflight.pop(key, None)
