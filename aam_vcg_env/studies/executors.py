@@ -101,6 +101,9 @@ class RayExecutor:
                 kwargs["address"] = address
             else:
                 kwargs["num_cpus"] = int(workers or default_workers())
+                # Ray starts its workers at nice 15 (the driver first); here the workers do all the
+                # work, so a local instance runs them at normal priority unless the user says otherwise.
+                os.environ.setdefault("RAY_worker_niceness", "0")
             ray.init(**kwargs)
             self._started = True
         self.workers = max(1, int(ray.cluster_resources().get("CPU", 1)))
