@@ -101,7 +101,16 @@ def delta_u_figure(delta: pd.DataFrame, bins: int = 20) -> Figure:
         ax = figure.add_subplot(nrows, ncols, n + 1)
         values = delta.loc[delta["variant"] == variant, "delta_u"].dropna().to_numpy()
         if values.size:
-            ax.hist(values, bins=bins, color=variant_color(variant), alpha=0.8, edgecolor="k", lw=0.4)
+            # Delta u spans many decades around 0 (solver noise to millions): symlog bins and axis
+            top = max(1.0, float(np.max(np.abs(values))))
+            positive = np.logspace(-2, np.log10(top) + 0.01, max(4, bins // 2))
+            edges = np.concatenate([-positive[::-1], positive])
+            ax.hist(values, bins=edges, color=variant_color(variant), alpha=0.8, edgecolor="k", lw=0.4)
+            ax.set_xscale("symlog", linthresh=1e-2)
+            decades = range(-2, int(np.ceil(np.log10(top))) + 1, 3)
+            ticks = [-(10.0**k) for k in reversed(decades)] + [0.0] + [10.0**k for k in decades]
+            ax.set_xticks(ticks, [f"{t:.0e}".replace("e+0", "e").replace("e-0", "e-") if t else "0" for t in ticks])
+            ax.tick_params(axis="x", labelrotation=45)
             ax.axvline(float(np.mean(values)), color="k", lw=1.2, label=f"mean {np.mean(values):.3g}")
             ax.axvline(float(np.median(values)), color="k", lw=1.0, ls="--", label=f"median {np.median(values):.3g}")
         ax.axvline(0.0, color="tab:red", lw=0.9, ls=":")

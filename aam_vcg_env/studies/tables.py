@@ -200,7 +200,7 @@ def console_table(frame: pd.DataFrame, title: str, formats: Mapping[str, str] | 
     for _, row in frame.iterrows():
         table.add_row(*(format_value(row[c], formats.get(c)) for c in frame.columns))
     buffer = io.StringIO()
-    Console(file=buffer, width=160, force_terminal=False, color_system=None).print(table)
+    Console(file=buffer, width=220, force_terminal=False, color_system=None).print(table)
     return buffer.getvalue().rstrip()
 
 
