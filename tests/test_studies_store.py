@@ -188,3 +188,21 @@ def test_executors(tmp_path):
         make_executor("local", address="ray://head:10001")
     with pytest.raises(planners.ValidationError, match="workers"):
         make_executor("local", workers=0)
+
+
+def test_progress_lines_show_rate_and_eta():
+    import io
+
+    from aam_vcg_env.studies.progress import BarProgress, LineProgress, QuietProgress, make_progress
+
+    stream = io.StringIO()
+    progress = LineProgress(stream=stream, interval=0.0)
+    progress.start("montecarlo", total=4, completed=1)
+    for _ in range(3):
+        progress.advance()
+    progress.stop()
+    lines = stream.getvalue().strip().splitlines()
+    assert lines[0].startswith("montecarlo: 1/4 tasks, -,") and "ETA" in lines[0]
+    assert lines[-1].startswith("montecarlo: 4/4 tasks,") and "task/s" in lines[-1] and "ETA 0:00:00" in lines[-1]
+    assert isinstance(make_progress(quiet=True), QuietProgress)
+    assert isinstance(make_progress(quiet=False), (BarProgress, LineProgress))
