@@ -20,7 +20,7 @@ import numpy as np
 
 from planners.corridor_qp import CorridorData, CorridorShape
 from planners.cost import trajectory_cost
-from planners.halfspaces import Halfspaces, build_halfspaces, reconcile_mixing
+from planners.halfspaces import Halfspaces, build_halfspaces, nominal_margins, reconcile_mixing
 from planners.initial_guess import initial_guess
 from planners.joint_qp import JointShape
 from planners.options import MechanismOptions
@@ -70,16 +70,21 @@ def solve_stage1(
     cache: SolverCache,
     guess: TrajectorySet | None = None,
     solver: str = "ipopt",
+    inter_sample: bool = False,
+    max_iter: int = 3000,
 ) -> Stage1Result:
     """Stage 1 from the documented deterministic guess (or the one given).
 
     ``solver="scp"`` tries the sequential convex solver first and falls back to IPOPT from
     the same guess when it fails (the record then says ``ipopt after scp: ...``).
+    ``inter_sample`` selects the continuous-time separation rows; ``max_iter`` is IPOPT's
+    iteration limit.
     """
-    shape = CentralShape(problem.n_agents, problem.horizon, len(problem.obstacles), problem.dynamics.dt)
+    dims = (problem.n_agents, problem.horizon, len(problem.obstacles), problem.dynamics.dt)
+    shape = CentralShape(*dims, inter_sample=inter_sample, max_iter=max_iter)
     start = guess if guess is not None else TrajectorySet(*initial_guess(problem))
     if solver == "scp":
-        result = cache.central_scp(shape).solve(problem, weights, start)
+        result = cache.central_scp(CentralShape(*dims, inter_sample=inter_sample)).solve(problem, weights, start)
         if result.record.success:
             return result
         fallback = cache.central(shape).solve(problem, weights, start)
@@ -89,9 +94,9 @@ def solve_stage1(
     return cache.central(shape).solve(problem, weights, start)
 
 
-def _corridor_qp(problem: Problem, cache: SolverCache, backend: str):
-    shape = CorridorShape(problem.horizon, problem.n_agents - 1, len(problem.obstacles), problem.dynamics.dt, backend)
-    return cache.corridor(shape)
+def _corridor_qp(problem: Problem, cache: SolverCache, backend: str, options: MechanismOptions):
+    dims = (problem.horizon, problem.n_agents - 1, len(problem.obstacles), problem.dynamics.dt, backend)
+    return cache.corridor(CorridorShape(*dims, options.inter_sample_safety, options.qp_max_iter))
 
 
 def with_ipopt_fallback(backend: str, solve):
@@ -132,7 +137,7 @@ def claim_mixing(
         others = [b for b in range(n) if b != a]
         plan = with_ipopt_fallback(
             options.qp_backend,
-            lambda backend, a=a, others=others: _corridor_qp(problem, cache, backend).solve(
+            lambda backend, a=a, others=others: _corridor_qp(problem, cache, backend, options).solve(
                 "stage2",
                 problem.agents[a],
                 problem.dynamics,
@@ -180,7 +185,7 @@ def solve_in_corridors(
         split = mixing[a, others]
         plan = with_ipopt_fallback(
             options.qp_backend,
-            lambda backend, a=a, split=split: _corridor_qp(problem, cache, backend).solve(
+            lambda backend, a=a, split=split: _corridor_qp(problem, cache, backend, options).solve(
                 stage,
                 problem.agents[a],
                 problem.dynamics,
@@ -228,7 +233,9 @@ def allocate(
         return Allocation(status, message, central_calls=calls, records=tuple(records), timings=timings, **parts)
 
     started = time.perf_counter()
-    stage1 = solve_stage1(problem, weights, cache, guess, options.stage1_solver)
+    stage1 = solve_stage1(
+        problem, weights, cache, guess, options.stage1_solver, options.inter_sample_safety, options.stage1_max_iter
+    )
     timings["stage1"] = time.perf_counter() - started
     records.append(stage1.record)
     nominal = stage1.trajectories
@@ -246,14 +253,23 @@ def allocate(
         costs = costs_of(problem, weights, nominal)
         return result(Status.OK, trajectories=nominal, reported_cost=costs, nominal=nominal)
 
-    halfspaces = build_halfspaces(problem, nominal.positions)
+    halfspaces = build_halfspaces(problem, nominal.positions, nominal.states if options.inter_sample_safety else None)
+    if options.inter_sample_safety:  # the inter-sample rows need the nominal's interval margins too
+        pair_gap, obstacle_slack = nominal_margins(halfspaces, nominal.states, problem.dynamics.dt)
+        if pair_gap < needed or obstacle_slack < 0:
+            msg = (
+                f"Stage-1 nominal inter-sample margins (pair gap {pair_gap:.6g} m, obstacle slack "
+                f"{obstacle_slack:.3g} m) too small to build inter-sample corridors"
+            )
+            return result(Status.STAGE1_FAILED, msg, nominal=nominal)
     started = time.perf_counter()
     if variant == "P3":
         mixing = even_mixing(halfspaces)
     elif variant == "P5":
 
         def solve_joint(backend: str):
-            shape = JointShape(n, problem.horizon, len(problem.obstacles), problem.dynamics.dt, backend)
+            dims = (n, problem.horizon, len(problem.obstacles), problem.dynamics.dt, backend)
+            shape = JointShape(*dims, options.inter_sample_safety, options.qp_max_iter)
             return cache.joint(shape).solve(
                 problem, weights, halfspaces, nominal, options.bounded_mixing, options.tie_break
             )

@@ -8,6 +8,16 @@ For agent ``a`` with (reported or true) weights and mixing variables ``mu_ab,k``
          m_ao,k' p_k >= m_ao,k' c_o + rho_o + r_c          (obstacle rows)
          mu_lo <= mu_ab,k <= mu_hi
 
+With ``inter_sample=True`` (``MechanismOptions.inter_sample_safety``) every interval ``k < T``
+adds, for the Bezier control points ``P^0 = p_k, P^1 = p_k + dt/2 v_k, P^2 = p_{k+1}``,
+
+         n~_ab,k' P^m - g^m_ab,k mu_ab,k <= s^m_ab,k - r_c     (m = 0, 1, 2, b != a)
+         m~_ao,k' P^m >= m~_ao,k' c_o + rho_o + r_c
+
+with the inter-sample directions, anchors and gaps of :mod:`planners.halfspaces`: the whole
+curve of each interval stays on agent ``a``'s side of a split plane that moves with the nominal
+pair, so the corridors are disjoint in continuous time.
+
 ``c`` scales the cost to order one; ``w`` is the Stage-2 tie-break (claim the least space that
 attains the optimum). In the final re-solve and the execution ``mu`` is fixed by ``mu_lo = mu_hi``
 and ``w = 0``. One solver per shape ``(T, n_others, n_obstacles, dt, backend)``; all data are
@@ -60,6 +70,15 @@ _QPSOL_OPTIONS = {
 }
 
 
+def qp_solver_options(backend: str, max_iter: int) -> dict:
+    """The CasADi options of a corridor / joint QP backend with the iteration limit ``max_iter``."""
+    if backend == "ipopt":
+        return {**_IPOPT_QP_OPTIONS, "ipopt.max_iter": max_iter}
+    options = dict(_QPSOL_OPTIONS[backend])
+    options[backend] = {**options[backend], "max_iter": max_iter}
+    return options
+
+
 @dataclass(frozen=True)
 class CorridorShape:
     horizon: int
@@ -67,6 +86,8 @@ class CorridorShape:
     n_obstacles: int
     dt: float
     backend: str = "piqp"
+    inter_sample: bool = False
+    max_iter: int = 1000
 
 
 @dataclass(frozen=True, eq=False)
@@ -78,16 +99,32 @@ class CorridorData:
     gap: np.ndarray  # (n_others, T+1)
     obstacle_normal: np.ndarray  # (n_obs, T+1, 2)
     obstacle_offset: np.ndarray  # (n_obs, T+1)
+    interval_normal: np.ndarray | None = None  # (n_others, T, 2)
+    interval_offset: np.ndarray | None = None  # (n_others, T, 3), s^m - r_c
+    interval_gap: np.ndarray | None = None  # (n_others, T, 3)
+    interval_obstacle_normal: np.ndarray | None = None  # (n_obs, T, 2)
+    interval_obstacle_offset: np.ndarray | None = None  # (n_obs, T)
 
     @classmethod
     def for_agent(cls, halfspaces: Halfspaces, agent: int) -> CorridorData:
         others = [b for b in range(halfspaces.n_agents) if b != agent]
+        hs = halfspaces
+        interval = {}
+        if hs.inter_sample:
+            interval = dict(
+                interval_normal=hs.interval_normal[agent, others],
+                interval_offset=hs.interval_anchor[agent, others] - hs.radius,
+                interval_gap=hs.interval_gap[agent, others],
+                interval_obstacle_normal=hs.interval_obstacle_normal[agent],
+                interval_obstacle_offset=hs.interval_obstacle_offset[agent],
+            )
         return cls(
-            normal=halfspaces.normal[agent, others],
-            offset=halfspaces.anchor[agent, others] - halfspaces.radius,
-            gap=halfspaces.gap[agent, others],
-            obstacle_normal=halfspaces.obstacle_normal[agent],
-            obstacle_offset=halfspaces.obstacle_offset[agent],
+            normal=hs.normal[agent, others],
+            offset=hs.anchor[agent, others] - hs.radius,
+            gap=hs.gap[agent, others],
+            obstacle_normal=hs.obstacle_normal[agent],
+            obstacle_offset=hs.obstacle_offset[agent],
+            **interval,
         )
 
 
@@ -110,6 +147,12 @@ class CorridorQP:
         obs_offset = ca.SX.sym("obstacle_offset", n_o * (T + 1))
         tie_break = ca.SX.sym("tie_break")
         cost_scale = ca.SX.sym("cost_scale")
+        n_i = T if shape.inter_sample else 0  # intervals with inter-sample rows
+        i_normal = ca.SX.sym("interval_normal", 2, n_b * n_i)
+        i_offset = ca.SX.sym("interval_offset", 3 * n_b * n_i)
+        i_gap = ca.SX.sym("interval_gap", 3 * n_b * n_i)
+        i_obs_normal = ca.SX.sym("interval_obstacle_normal", 2, n_o * n_i)
+        i_obs_offset = ca.SX.sym("interval_obstacle_offset", n_o * n_i)
         params = ca.vertcat(
             weight_symbols_flat(goal, Q, Qf, R),
             ca.vec(normal),
@@ -119,6 +162,11 @@ class CorridorQP:
             obs_offset,
             tie_break,
             cost_scale,
+            ca.vec(i_normal),
+            i_offset,
+            i_gap,
+            ca.vec(i_obs_normal),
+            i_obs_offset,
         )
         cost = trajectory_cost_expr(z, s_idx, u_idx, goal, Q, Qf, R)
         mu_all = select(z, mu_idx)
@@ -134,15 +182,29 @@ class CorridorQP:
             for o in range(n_o):
                 col = o * (T + 1) + k
                 obstacle_rows.append(ca.dot(obs_normal[:, col], p_k) - obs_offset[col])
+        for k in range(n_i):  # parameters are ordered [other b][interval k][control point m]
+            x_k = select(z, s_idx[k])
+            points = [x_k[:2], x_k[:2] + 0.5 * shape.dt * x_k[2:], select(z, s_idx[k + 1, :2])]
+            for b in range(n_b):
+                col = b * T + k
+                mu = z[int(mu_idx[k, b])]
+                for m, point in enumerate(points):
+                    row = ca.dot(i_normal[:, col], point) - i_gap[3 * col + m] * mu - i_offset[3 * col + m]
+                    pair_rows.append(row)
+            for o in range(n_o):
+                col = o * T + k
+                for point in points:
+                    obstacle_rows.append(ca.dot(i_obs_normal[:, col], point) - i_obs_offset[col])
         g += pair_rows + obstacle_rows
         n_dyn = 4 * T
         self._lbg = np.concatenate([np.zeros(n_dyn), np.full(len(pair_rows), -np.inf), np.zeros(len(obstacle_rows))])
         self._ubg = np.concatenate([np.zeros(n_dyn), np.zeros(len(pair_rows)), np.full(len(obstacle_rows), np.inf)])
         prob = {"x": z, "p": params, "f": objective, "g": ca.vertcat(*g)}
+        options = qp_solver_options(shape.backend, shape.max_iter)
         if shape.backend == "ipopt":
-            self._solver = ca.nlpsol("corridor_qp", "ipopt", prob, _IPOPT_QP_OPTIONS)
+            self._solver = ca.nlpsol("corridor_qp", "ipopt", prob, options)
         else:
-            self._solver = ca.qpsol("corridor_qp", shape.backend, prob, _QPSOL_OPTIONS[shape.backend])
+            self._solver = ca.qpsol("corridor_qp", shape.backend, prob, options)
 
     def solve(
         self,
@@ -176,6 +238,7 @@ class CorridorQP:
                 rows.obstacle_normal.reshape(-1, 2).T.ravel(order="F"),
                 rows.obstacle_offset.ravel(),
                 [tie_break / n_mu, 1.0 / max(nominal_cost, 1.0)],
+                *self._interval_parameters(rows),
             ]
         )
         started = time.perf_counter()
@@ -190,3 +253,16 @@ class CorridorQP:
         record = SolveRecord(stage, success, status, int(stats.get("iter_count", stats.get("iter", -1)) or -1), seconds)
         cost = trajectory_cost(states[0], controls[0], agent.goal, *weights)
         return AgentPlan(states[0], controls[0], mixing, cost, record)
+
+    def _interval_parameters(self, rows: CorridorData) -> list[np.ndarray]:
+        if not self.shape.inter_sample:
+            return []
+        if rows.interval_normal is None:
+            raise ValueError("this corridor QP has inter-sample rows: the halfspaces need nominal states")
+        return [
+            rows.interval_normal.reshape(-1, 2).T.ravel(order="F"),
+            rows.interval_offset.ravel(),
+            rows.interval_gap.ravel(),
+            rows.interval_obstacle_normal.reshape(-1, 2).T.ravel(order="F"),
+            rows.interval_obstacle_offset.ravel(),
+        ]

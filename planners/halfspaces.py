@@ -16,6 +16,27 @@ Obstacle rows (tangent planes of the inflated disc at the nominal position):
 
     m_ao = (p_a - c_o) / ||p_a - c_o||,     row:  m_ao' p >= m_ao' c_o + rho_o + r_c
 
+**Inter-sample rows** (``MechanismOptions.inter_sample_safety``). The rows above hold at the
+samples only. Between samples ``k`` and ``k+1`` each position is a quadratic Bezier curve with
+control points ``P^0 = p_k, P^1 = p_k + dt/2 v_k, P^2 = p_{k+1}`` (:mod:`planners.safety`), and a
+curve stays in the convex hull of its control points. A *static* halfspace per interval does
+not work for moving agents: two aircraft following each other ``2r + delta`` apart at 10 m/s
+move 1 m per step along the normal, far more than the ``delta/2`` of slack between their split
+rows. So the split plane of interval ``k`` moves with the nominal pair. With the nominal control
+points ``Pbar``, the direction ``n = w/||w||`` of the nominal relative curve's midpoint
+``w = (Qbar^0 + 2 Qbar^1 + Qbar^2)/4``, anchors ``s^m = n'Pbar_a^m`` and gaps
+``g^m = n'(Pbar_b^m - Pbar_a^m)``, agent ``a`` keeps
+
+    n' P_a^m <= s^m + mu_ab,k g^m - r_c          m = 0, 1, 2
+
+(``b`` the mirror row with ``mu_ba = 1 - mu_ab``). The split plane's offset is then the Bezier
+curve with control points ``s^m + mu g^m``, both agents' curves stay ``r_c`` on either side of
+it, and ``n'(p_b(t) - p_a(t)) >= 2 r_c`` for every ``t`` of the interval. Obstacles: the tangent
+plane of the inflated disc normal to the nominal curve's midpoint direction, for all three
+control points. Stage 1 keeps ``g^m >= 2r + delta`` (its inter-sample rows, same directions), so
+the mixing bounds ``[r_c/d_eff, 1 - r_c/d_eff]`` with ``d_eff = min(d_k, g^0, g^1, g^2)`` keep
+the nominal trajectory feasible for every reconciled split, as without the option.
+
 We use the corridor radius ``r_c = r + delta / 4`` (``delta`` the Stage-1 separation margin):
 corridors are then ``2r + delta/2`` apart, so executed trajectories clear ``2r`` after solver
 tolerance, and Stage 1's ``d >= 2r + delta`` still leaves the mixing bounds a non-empty interval.
@@ -28,6 +49,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planners.problem import Problem
+from planners.safety import bezier_control_points
 
 
 def corridor_radius(problem: Problem) -> float:
@@ -46,6 +68,12 @@ class Halfspaces:
         obstacle_normal: ``(N, n_obs, T+1, 2)``, ``m_ao``.
         obstacle_offset: ``(N, n_obs, T+1)``, ``m_ao' c_o + rho_o + r_c``.
         radius: the corridor radius ``r_c``.
+        interval_normal: ``(N, N, T, 2)``, the inter-sample direction ``n`` of interval ``k``
+            (``None`` without inter-sample rows; then so are the other ``interval_*`` fields).
+        interval_anchor: ``(N, N, T, 3)``, ``s^m = n'Pbar_a^m``.
+        interval_gap: ``(N, N, T, 3)``, ``g^m = n'(Pbar_b^m - Pbar_a^m)`` (symmetric).
+        interval_obstacle_normal: ``(N, n_obs, T, 2)``.
+        interval_obstacle_offset: ``(N, n_obs, T)``, ``m'c_o + rho_o + r_c``.
     """
 
     normal: np.ndarray
@@ -54,10 +82,29 @@ class Halfspaces:
     obstacle_normal: np.ndarray
     obstacle_offset: np.ndarray
     radius: float
+    interval_normal: np.ndarray | None = None
+    interval_anchor: np.ndarray | None = None
+    interval_gap: np.ndarray | None = None
+    interval_obstacle_normal: np.ndarray | None = None
+    interval_obstacle_offset: np.ndarray | None = None
 
     @property
     def n_agents(self) -> int:
         return self.normal.shape[0]
+
+    @property
+    def inter_sample(self) -> bool:
+        return self.interval_normal is not None
+
+    def effective_gap(self) -> np.ndarray:
+        """``(N, N, T+1)``: ``d_k``, or with inter-sample rows ``min(d_k, g^0, g^1, g^2)`` of the
+        interval ``k`` that ``mu_k`` also splits (the last step has no interval)."""
+        if not self.inter_sample:
+            return self.gap
+        gap = self.gap.copy()
+        horizon = self.interval_gap.shape[2]
+        gap[:, :, :horizon] = np.minimum(gap[:, :, :horizon], self.interval_gap.min(axis=-1))
+        return gap
 
     def mixing_bounds(self, bounded: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """Bounds on ``mu_ab``: ``[r_c/d, 1 - r_c/d]`` (feasibility-preserving) or ``[0, 1]``.
@@ -67,13 +114,15 @@ class Halfspaces:
         """
         if not bounded:
             return np.zeros_like(self.gap), np.ones_like(self.gap)
+        gap = self.effective_gap()
         with np.errstate(divide="ignore"):
-            low = np.where(self.gap > 0, self.radius / self.gap, 0.5)
+            low = np.where(gap > 0, self.radius / gap, 0.5)
         return low, 1.0 - low
 
 
-def build_halfspaces(problem: Problem, positions: np.ndarray) -> Halfspaces:
-    """The halfspace library of ``problem`` around nominal ``positions (N, T+1, 2)``."""
+def build_halfspaces(problem: Problem, positions: np.ndarray, states: np.ndarray | None = None) -> Halfspaces:
+    """The halfspace library of ``problem`` around nominal ``positions (N, T+1, 2)``; with the
+    nominal ``states (N, T+1, 4)`` also the inter-sample rows."""
     r_c = corridor_radius(problem)
     offset = positions[None, :, :, :] - positions[:, None, :, :]  # [a, b] = p_b - p_a
     gap = np.linalg.norm(offset, axis=-1)
@@ -88,7 +137,43 @@ def build_halfspaces(problem: Problem, positions: np.ndarray) -> Halfspaces:
     dist = np.linalg.norm(to_agent, axis=-1)
     obstacle_normal = to_agent / np.where(dist > 0, dist, 1.0)[..., None]
     obstacle_offset = np.einsum("aokc,oc->aok", obstacle_normal, centers) + rho[None, :, None] + r_c
-    return Halfspaces(normal, anchor, gap, obstacle_normal, obstacle_offset, r_c)
+    if states is None:
+        return Halfspaces(normal, anchor, gap, obstacle_normal, obstacle_offset, r_c)
+    ctrl = bezier_control_points(states, problem.dynamics.dt)  # (N, T, 3, 2)
+    relative = ctrl[None] - ctrl[:, None]  # [a, b] = Pbar_b - Pbar_a
+    mid = (relative[..., 0, :] + 2 * relative[..., 1, :] + relative[..., 2, :]) / 4
+    length = np.linalg.norm(mid, axis=-1)
+    i_normal = np.where(eye[..., None], 0.0, mid / np.where(length > 0, length, 1.0)[..., None])
+    i_anchor = np.einsum("abkc,akmc->abkm", i_normal, ctrl)
+    i_gap = np.einsum("abkc,abkmc->abkm", i_normal, relative)
+    to_agent = ctrl[:, None] - centers[None, :, None, None, :]  # [a, o] = Pbar_a - c_o
+    mid = (to_agent[..., 0, :] + 2 * to_agent[..., 1, :] + to_agent[..., 2, :]) / 4
+    length = np.linalg.norm(mid, axis=-1)
+    i_obs_normal = mid / np.where(length > 0, length, 1.0)[..., None]
+    i_obs_offset = np.einsum("aokc,oc->aok", i_obs_normal, centers) + rho[None, :, None] + r_c
+    interval = (i_normal, i_anchor, i_gap, i_obs_normal, i_obs_offset)
+    return Halfspaces(normal, anchor, gap, obstacle_normal, obstacle_offset, r_c, *interval)
+
+
+def nominal_margins(halfspaces: Halfspaces, states: np.ndarray, dt: float) -> tuple[float, float]:
+    """How well the nominal ``states`` the library was built from fit its own rows.
+
+    Returns ``(min d_eff, min obstacle slack)``: the smallest (effective) pair gap, which the
+    bounded splits need to be ``>= 2 r_c``, and the smallest ``m'P - offset`` of the nominal
+    (control) points in the obstacle rows, which needs to be ``>= 0`` (inf without obstacles).
+    """
+    n = halfspaces.n_agents
+    gap = float(halfspaces.effective_gap()[~np.eye(n, dtype=bool)].min()) if n > 1 else float("inf")
+    if not halfspaces.obstacle_offset.size:
+        return gap, float("inf")
+    positions = states[..., :2]
+    slack = np.einsum("aokc,akc->aok", halfspaces.obstacle_normal, positions) - halfspaces.obstacle_offset
+    obstacle = float(slack.min())
+    if halfspaces.inter_sample:
+        ctrl = bezier_control_points(states, dt)
+        slack = np.einsum("aokc,akmc->aokm", halfspaces.interval_obstacle_normal, ctrl)
+        obstacle = min(obstacle, float((slack - halfspaces.interval_obstacle_offset[..., None]).min()))
+    return gap, obstacle
 
 
 def reconcile_mixing(claimed: np.ndarray) -> np.ndarray:

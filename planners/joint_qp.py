@@ -6,6 +6,10 @@
          n_ij,k' p_j,k - d_ij,k mu_ij,k >= s_ij,k + r_c     (agent j's side)
          obstacle rows of every agent;  r_c/d <= mu_ij,k <= 1 - r_c/d
 
+With ``inter_sample=True`` both agents of every pair also keep the three Bezier control points
+of each interval on their side of the moving split plane, and every agent its control points
+outside the obstacles (the inter-sample rows of :mod:`planners.halfspaces`).
+
 It is the social optimum over the corridors of this Stage 1, so its reported social cost is
 never above P4's (whose reconciled split is one feasible point). The tie-break ``w`` (tiny)
 prefers the even split where the optimum leaves ``mu`` free.
@@ -21,7 +25,7 @@ import casadi as ca
 import numpy as np
 
 from planners.bounds import trajectory_bounds
-from planners.corridor_qp import _IPOPT_QP_OPTIONS, _QPSOL_OPTIONS, QP_BACKENDS
+from planners.corridor_qp import QP_BACKENDS, qp_solver_options
 from planners.cost import trajectory_cost
 from planners.halfspaces import Halfspaces
 from planners.layout import TrajectoryLayout
@@ -44,6 +48,8 @@ class JointShape:
     n_obstacles: int
     dt: float
     backend: str = "piqp"
+    inter_sample: bool = False
+    max_iter: int = 1000
 
 
 @dataclass(frozen=True, eq=False)
@@ -79,8 +85,27 @@ class JointCorridorQP:
         radius = ca.SX.sym("corridor_radius")
         tie_break = ca.SX.sym("tie_break")
         cost_scale = ca.SX.sym("cost_scale")
+        n_i = T if shape.inter_sample else 0  # intervals with inter-sample rows
+        i_normal = ca.SX.sym("interval_normal", 2, n_p * n_i)
+        i_anchor = ca.SX.sym("interval_anchor", 3 * n_p * n_i)
+        i_gap = ca.SX.sym("interval_gap", 3 * n_p * n_i)
+        i_obs_normal = ca.SX.sym("interval_obstacle_normal", 2, n * n_o * n_i)
+        i_obs_offset = ca.SX.sym("interval_obstacle_offset", n * n_o * n_i)
         params = ca.vertcat(
-            *weights, ca.vec(normal), anchor, gap, ca.vec(obs_normal), obs_offset, radius, tie_break, cost_scale
+            *weights,
+            ca.vec(normal),
+            anchor,
+            gap,
+            ca.vec(obs_normal),
+            obs_offset,
+            radius,
+            tie_break,
+            cost_scale,
+            ca.vec(i_normal),
+            i_anchor,
+            i_gap,
+            ca.vec(i_obs_normal),
+            i_obs_offset,
         )
         mu_all = select(z, mu_idx)
         objective = cost_scale * cost + (tie_break * ca.sumsqr(mu_all - 0.5) if n_p else 0)
@@ -106,14 +131,38 @@ class JointCorridorQP:
                     rows.append(ca.dot(obs_normal[:, col], select(z, s_idx[i, k, :2])) - obs_offset[col])
                     lo.append(0.0)
                     hi.append(np.inf)
+        for k in range(n_i):  # parameters are ordered [pair q][interval k][control point m]
+            points = []
+            for i in range(n):
+                x_k = select(z, s_idx[i, k])
+                points.append([x_k[:2], x_k[:2] + 0.5 * shape.dt * x_k[2:], select(z, s_idx[i, k + 1, :2])])
+            for q, (i, j) in enumerate(self.pairs):
+                col = q * T + k
+                mu = z[int(mu_idx[k, q])]
+                for m in range(3):
+                    split = i_anchor[3 * col + m] + i_gap[3 * col + m] * mu
+                    rows.append(ca.dot(i_normal[:, col], points[i][m]) - split + radius)  # <= 0
+                    lo.append(-np.inf)
+                    hi.append(0.0)
+                    rows.append(ca.dot(i_normal[:, col], points[j][m]) - split - radius)  # >= 0
+                    lo.append(0.0)
+                    hi.append(np.inf)
+            for i in range(n):
+                for o in range(n_o):
+                    col = (i * n_o + o) * T + k
+                    for m in range(3):
+                        rows.append(ca.dot(i_obs_normal[:, col], points[i][m]) - i_obs_offset[col])
+                        lo.append(0.0)
+                        hi.append(np.inf)
         g += rows
         self._lbg = np.concatenate(lbg + [np.array(lo)])
         self._ubg = np.concatenate(ubg + [np.array(hi)])
         prob = {"x": z, "p": params, "f": objective, "g": ca.vertcat(*g)}
+        options = qp_solver_options(shape.backend, shape.max_iter)
         if shape.backend == "ipopt":
-            self._solver = ca.nlpsol("joint_qp", "ipopt", prob, _IPOPT_QP_OPTIONS)
+            self._solver = ca.nlpsol("joint_qp", "ipopt", prob, options)
         else:
-            self._solver = ca.qpsol("joint_qp", shape.backend, prob, _QPSOL_OPTIONS[shape.backend])
+            self._solver = ca.qpsol("joint_qp", shape.backend, prob, options)
 
     def solve(
         self,
@@ -148,6 +197,7 @@ class JointCorridorQP:
                 halfspaces.obstacle_normal.reshape(-1, 2).T.ravel(order="F"),
                 halfspaces.obstacle_offset.ravel(),
                 [halfspaces.radius, tie_break / n_mu, 1.0 / max(nominal_cost, 1.0)],
+                *self._interval_parameters(halfspaces),
             ]
         )
         started = time.perf_counter()
@@ -167,3 +217,23 @@ class JointCorridorQP:
             "joint", success, str(stats.get("return_status", "unknown")), int(stats.get("iter_count", -1)), seconds
         )
         return JointSolution(TrajectorySet(states, controls), mixing, record)
+
+    def _interval_parameters(self, halfspaces: Halfspaces) -> list[np.ndarray]:
+        if not self.shape.inter_sample:
+            return []
+        if not halfspaces.inter_sample:
+            raise ValueError("this joint QP has inter-sample rows: the halfspaces need nominal states")
+        hs, pairs = halfspaces, self.pairs
+        if not pairs:
+            normal = anchor = gap = np.zeros(0)
+        else:
+            normal = np.stack([hs.interval_normal[i, j] for i, j in pairs]).reshape(-1, 2).T.ravel(order="F")
+            anchor = np.stack([hs.interval_anchor[i, j] for i, j in pairs]).ravel()
+            gap = np.stack([hs.interval_gap[i, j] for i, j in pairs]).ravel()
+        return [
+            normal,
+            anchor,
+            gap,
+            hs.interval_obstacle_normal.reshape(-1, 2).T.ravel(order="F"),
+            hs.interval_obstacle_offset.ravel(),
+        ]

@@ -62,7 +62,7 @@ def run(
     if not allocation.ok:
         for future in loo_futures or ():
             future.cancel()  # no transfers without an allocation (a running one finishes unused)
-        return _failed_outcome(problem, variant, lam, allocation, timings, started)
+        return _failed_outcome(problem, variant, lam, allocation, timings, started, opts)
 
     if variant == "P1":
         pivot, transfer, source = np.full(n, np.nan), np.zeros(n), ()
@@ -93,7 +93,7 @@ def run(
         messages.append(f"execution QP failed for agent(s) {failed_exec}")
         executed = TrajectorySet(np.full_like(executed.states, np.nan), np.full_like(executed.controls, np.nan))
 
-    safety = check_safety(problem, executed.states, executed.controls)
+    safety = check_safety(problem, executed.states, executed.controls, continuous=opts.continuous_safety)
     if not safety.safe and status in (Status.OK, Status.PIVOT_FAILED):
         status = Status.UNSAFE
         messages.append("; ".join(safety.violations))
@@ -113,6 +113,8 @@ def run(
         social_valuation=float(-np.sum(true_cost)),
         min_separation=safety.min_separation,
         min_obstacle_clearance=safety.min_obstacle_clearance,
+        min_separation_continuous=safety.min_separation_continuous,
+        min_obstacle_clearance_continuous=safety.min_obstacle_clearance_continuous,
         safe=safety.safe,
         central_calls=calls,
         status=status,
@@ -126,13 +128,19 @@ def run(
 
 
 def _failed_outcome(
-    problem: Problem, variant: str, lam: np.ndarray, allocation: Allocation, timings: dict, started: float
+    problem: Problem,
+    variant: str,
+    lam: np.ndarray,
+    allocation: Allocation,
+    timings: dict,
+    started: float,
+    opts: MechanismOptions,
 ) -> Outcome:
     """No allocation: NaN trajectories and numbers, ``safe = False``, the failure as status."""
     n, T = problem.n_agents, problem.horizon
     nan = np.full(n, np.nan)
     states, controls = np.full((n, T + 1, 4), np.nan), np.full((n, T, 2), np.nan)
-    safety = check_safety(problem, states, controls)
+    safety = check_safety(problem, states, controls, continuous=opts.continuous_safety)
     timings["total_s"] = time.perf_counter() - started
     return Outcome(
         problem=problem,
@@ -148,6 +156,8 @@ def _failed_outcome(
         social_valuation=float("nan"),
         min_separation=float("nan"),
         min_obstacle_clearance=float("nan"),
+        min_separation_continuous=float("nan"),
+        min_obstacle_clearance_continuous=float("nan"),
         safe=False,
         central_calls=allocation.central_calls,
         status=allocation.status,

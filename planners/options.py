@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from planners.corridor_qp import QP_BACKENDS
 from planners.errors import ValidationError, finite_number
 
@@ -35,6 +37,19 @@ class MechanismOptions:
             P4 mechanism about 2.5x faster (its leave-one-out problems especially).
         workers: processes for the leave-one-out pipelines (1: in this process). Each worker
             builds its own solvers once and keeps them; the numbers are identical.
+        inter_sample_safety: enforce safety *between* the samples too (docs/reliability.md).
+            Stage 1 keeps the nominal continuous-time curves ``2r + delta`` apart (and
+            ``r + delta`` from the obstacles) with one separating direction per interval, and
+            every corridor QP (Stage 2, P5's joint QP, the final re-solve and the execution)
+            keeps the three Bezier control points of each interval inside a halfspace split of
+            that interval, so the executed trajectories are separated in continuous time, not
+            only at the samples.
+        continuous_safety: whether the continuous-time margins are part of the safety verdict
+            (``safe``, status ``unsafe``); ``None`` (default) follows ``inter_sample_safety``. They
+            are always measured and reported (``min_separation_continuous``).
+        stage1_max_iter: IPOPT's iteration limit in Stage 1 (the NLP, and the fallback of SCP).
+            Hitting it is the status ``stage1_failed`` (``Maximum_Iterations_Exceeded``).
+        qp_max_iter: iteration limit of every corridor / joint QP (PIQP, and IPOPT's fallback).
     """
 
     bounded_mixing: bool = True
@@ -44,6 +59,10 @@ class MechanismOptions:
     tie_break: float = 1e-6
     stage1_solver: str = "scp"
     workers: int = 1
+    inter_sample_safety: bool = False
+    continuous_safety: bool | None = None
+    stage1_max_iter: int = 3000
+    qp_max_iter: int = 1000
 
     def __post_init__(self) -> None:
         if not isinstance(self.bounded_mixing, bool):
@@ -59,3 +78,14 @@ class MechanismOptions:
         if isinstance(self.workers, bool) or not isinstance(self.workers, int) or self.workers < 1:
             raise ValidationError("workers", f"must be an integer >= 1, got {self.workers!r}")
         object.__setattr__(self, "tie_break", finite_number(self.tie_break, "tie_break", minimum=0.0))
+        if not isinstance(self.inter_sample_safety, bool):
+            raise ValidationError("inter_sample_safety", f"must be True or False, got {self.inter_sample_safety!r}")
+        if self.continuous_safety is None:
+            object.__setattr__(self, "continuous_safety", self.inter_sample_safety)
+        elif not isinstance(self.continuous_safety, bool):
+            raise ValidationError("continuous_safety", f"must be True, False or None, got {self.continuous_safety!r}")
+        for name in ("stage1_max_iter", "qp_max_iter"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ValidationError(name, f"must be an integer >= 1, got {value!r}")
+            object.__setattr__(self, name, int(value))

@@ -33,6 +33,11 @@ class Outcome:
     *executed* trajectories; ``true_cost = J_i(executed, theta_i)``; ``reported_cost =
     J_i(y*, theta~_i)``; ``pivot_cost`` (NaN where the variant has no transfer); ``transfer``;
     ``utility = -true_cost - transfer``.
+
+    ``min_separation`` / ``min_obstacle_clearance`` are measured at the samples,
+    ``min_separation_continuous`` / ``min_obstacle_clearance_continuous`` over continuous time
+    (exact for the double integrator, :mod:`planners.safety`); ``safety`` has the certified
+    lower bounds and says whether the continuous-time margins were part of ``safe``.
     """
 
     problem: Problem
@@ -48,6 +53,8 @@ class Outcome:
     social_valuation: float
     min_separation: float
     min_obstacle_clearance: float
+    min_separation_continuous: float
+    min_obstacle_clearance_continuous: float
     safe: bool
     central_calls: int
     status: Status
@@ -92,6 +99,9 @@ class Outcome:
             "social_valuation": _num(self.social_valuation),
             "min_separation": _num(self.min_separation),
             "min_obstacle_clearance": _num(self.min_obstacle_clearance),
+            "min_separation_continuous": _num(self.min_separation_continuous),
+            "min_obstacle_clearance_continuous": _num(self.min_obstacle_clearance_continuous),
+            "continuous_safety": bool(self.safety.continuous),
             "safe": bool(self.safe),
             "central_calls": int(self.central_calls),
             "status": self.status.value,

@@ -1,4 +1,35 @@
-"""Independent safety check of executed trajectories (pure numpy, no solver involved)."""
+"""Independent safety check of executed trajectories (pure numpy, no solver involved).
+
+**At the samples.** Pairwise distance ``||p_i,k - p_j,k|| >= 2r``, obstacle clearance
+``||p_i,k - c_o|| - rho_o >= r``, speed and control bounds, the dynamics residual, starts and
+landing, each within ``tol``.
+
+**Between the samples (continuous time).** Under the zero-order hold the double-integrator
+position on ``t in [k dt, (k+1) dt]`` is exactly quadratic in time: with ``s = t/dt - k`` it is
+the Bezier curve of degree 2 with control points
+
+    P0 = p_k,    P1 = p_k + (dt/2) v_k,    P2 = p_{k+1}
+
+(``P2 = p_k + dt v_k + dt^2/2 u_k`` up to the dynamics residual, which is checked too). The
+difference of two such curves on the same interval, and a curve minus an obstacle centre, are
+again quadratic Bezier curves (control points subtract). For every pair and interval we compute
+
+- a **certified lower bound**: a Bezier curve lies in the convex hull of its control points, so
+  the distance from the origin to the triangle ``hull(Q0, Q1, Q2)`` of the relative control
+  points bounds the distance over the whole interval from below (no root finding involved);
+- the **exact minimum** of ``||Q(s)||`` on ``[0, 1]``: ``||Q(s)||^2`` is a quartic, so its
+  minimum is at an endpoint or at a root of the cubic derivative. The roots of the cubic's own
+  derivative (a quadratic, closed form) split ``[0, 1]`` into at most three pieces on which the
+  cubic is monotone; each sign change is bracketed and bisected to machine precision. Fully
+  vectorized, about 5 microseconds per interval.
+
+``min_separation_continuous`` and ``min_obstacle_clearance_continuous`` are the exact minima;
+``*_certified`` the hull bounds (``certified <= continuous <= sampled`` always holds). The
+continuous-time margins are always reported; they enter the verdict ``safe`` only with
+``continuous=True`` (:func:`planners.run` passes ``MechanismOptions.continuous_safety``, which
+defaults to ``inter_sample_safety``: the corridor QPs then enforce inter-sample safety and the
+check holds them to it).
+"""
 
 from __future__ import annotations
 
@@ -9,6 +40,7 @@ import numpy as np
 from planners.problem import Problem
 
 SAFETY_TOLERANCE = 1e-6  # metres (and m/s, m/s^2): solver tolerance allowed on every check
+_BISECTIONS = 60  # halves [0, 1] down to 1e-18: the exact minimum to machine precision
 
 
 @dataclass(frozen=True)
@@ -17,6 +49,9 @@ class SafetyReport:
 
     ``min_separation`` is ``min_{i<j,k} ||p_i,k - p_j,k||`` (required ``>= 2r``);
     ``min_obstacle_clearance`` is ``min_{i,o,k} ||p_i,k - c_o|| - rho_o`` (required ``>= r``).
+    The ``*_continuous`` fields are the same minima over continuous time (exact for the double
+    integrator), the ``*_certified`` fields their convex-hull lower bounds; ``continuous`` says
+    whether the continuous-time margins were part of the verdict ``safe``.
     """
 
     min_separation: float
@@ -27,8 +62,114 @@ class SafetyReport:
     boundary_error: float
     safe: bool
     violations: tuple[str, ...]
+    min_separation_continuous: float = float("nan")
+    min_obstacle_clearance_continuous: float = float("nan")
+    min_separation_certified: float = float("nan")
+    min_obstacle_clearance_certified: float = float("nan")
+    continuous: bool = False
 
 
+# -- continuous-time geometry ----------------------------------------------------------------------
+def bezier_control_points(states: np.ndarray, dt: float) -> np.ndarray:
+    """``(..., T, 3, 2)`` control points ``(p_k, p_k + dt/2 v_k, p_{k+1})`` of every interval of
+    ``states (..., T+1, 4)``."""
+    p, v = states[..., :2], states[..., 2:]
+    return np.stack([p[..., :-1, :], p[..., :-1, :] + 0.5 * dt * v[..., :-1, :], p[..., 1:, :]], axis=-2)
+
+
+def _dot(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    return np.einsum("...i,...i->...", x, y)
+
+
+def _cross(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    return x[..., 0] * y[..., 1] - x[..., 1] * y[..., 0]
+
+
+def _segment_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance from the origin to the segment ``[a, b]`` (batched ``(..., 2)``)."""
+    d = b - a
+    dd = _dot(d, d)
+    t = np.clip(np.where(dd > 0, -_dot(a, d) / np.where(dd > 0, dd, 1.0), 0.0), 0.0, 1.0)
+    return np.linalg.norm(a + t[..., None] * d, axis=-1)
+
+
+def hull_distance(ctrl: np.ndarray) -> np.ndarray:
+    """Distance from the origin to the triangle ``hull(Q0, Q1, Q2)``, ``ctrl (..., 3, 2)``.
+
+    A lower bound on ``min_s ||Q(s)||`` for the Bezier curve with these control points.
+    Degenerate (collinear) triangles are the union of their edges.
+    """
+    q0, q1, q2 = ctrl[..., 0, :], ctrl[..., 1, :], ctrl[..., 2, :]
+    edges = np.minimum(np.minimum(_segment_distance(q0, q1), _segment_distance(q1, q2)), _segment_distance(q2, q0))
+    c0, c1, c2 = _cross(q1 - q0, -q0), _cross(q2 - q1, -q1), _cross(q0 - q2, -q2)
+    same_side = ((c0 >= 0) & (c1 >= 0) & (c2 >= 0)) | ((c0 <= 0) & (c1 <= 0) & (c2 <= 0))
+    inside = same_side & (_cross(q1 - q0, q2 - q0) != 0)
+    return np.where(inside, 0.0, edges)
+
+
+def bezier_min_norm(ctrl: np.ndarray) -> np.ndarray:
+    """Exact ``min_{s in [0,1]} ||Q(s)||`` of quadratic Bezier curves, ``ctrl (..., 3, 2)``.
+
+    ``Q(s) = a + b s + c s^2`` with ``a = Q0``, ``b = 2 (Q1 - Q0)``, ``c = Q0 - 2 Q1 + Q2``;
+    ``g(s) = (d/ds ||Q||^2) / 2`` is a cubic. Its critical points (roots of a quadratic, closed
+    form) split ``[0, 1]`` into monotone pieces; every piece where ``g`` goes from ``<= 0`` to
+    ``>= 0`` holds one local minimum, found by bisection. The result is the least of those and
+    of the endpoints (and the piece boundaries).
+    """
+    q0, q1, q2 = ctrl[..., 0, :], ctrl[..., 1, :], ctrl[..., 2, :]
+    a, b, c = q0, 2.0 * (q1 - q0), q0 - 2.0 * q1 + q2
+    g0, g1, g2, g3 = _dot(a, b), _dot(b, b) + 2.0 * _dot(a, c), 3.0 * _dot(b, c), 2.0 * _dot(c, c)
+
+    def g(s):
+        return g0 + s * (g1 + s * (g2 + s * g3))
+
+    def norm(s):
+        return np.linalg.norm(a + s[..., None] * b + (s * s)[..., None] * c, axis=-1)
+
+    # roots of g'(s) = g1 + 2 g2 s + 3 g3 s^2, by the cancellation-free quadratic formula
+    qa, qb, qc = 3.0 * g3, 2.0 * g2, g1
+    disc = qb * qb - 4.0 * qa * qc
+    with np.errstate(invalid="ignore", divide="ignore"):
+        root = np.sqrt(np.where(disc >= 0, disc, np.nan))
+        q = -0.5 * (qb + np.where(qb >= 0, root, -root))
+        roots = np.stack([q / qa, qc / q], axis=-1)
+    roots = np.sort(np.where(np.isfinite(roots) & (roots > 0) & (roots < 1), roots, 1.0), axis=-1)
+    zeros, ones = np.zeros_like(g0), np.ones_like(g0)
+    edges = np.stack([zeros, roots[..., 0], roots[..., 1], ones], axis=-1)
+    best = np.minimum(norm(zeros), norm(ones))
+    for piece in range(3):
+        lo, hi = edges[..., piece], edges[..., piece + 1]
+        best = np.minimum(best, norm(lo))
+        bracket = (g(lo) <= 0) & (g(hi) >= 0)
+        for _ in range(_BISECTIONS):
+            mid = 0.5 * (lo + hi)
+            left = g(mid) <= 0
+            lo, hi = np.where(left, mid, lo), np.where(left, hi, mid)
+        best = np.where(bracket, np.minimum(best, norm(0.5 * (lo + hi))), best)
+    return best
+
+
+def continuous_margins(problem: Problem, states: np.ndarray) -> tuple[float, float, float, float]:
+    """``(min_separation, min_obstacle_clearance)`` over continuous time, exact, then their
+    certified convex-hull lower bounds, for executed ``states (N, T+1, 4)`` (inf where there is
+    no pair or no obstacle)."""
+    ctrl = bezier_control_points(states, problem.dynamics.dt)  # (N, T, 3, 2)
+    n = ctrl.shape[0]
+    sep = sep_lb = clear = clear_lb = float("inf")
+    if n >= 2 and ctrl.shape[1]:
+        iu, ju = np.triu_indices(n, k=1)
+        relative = ctrl[ju] - ctrl[iu]
+        sep, sep_lb = float(bezier_min_norm(relative).min()), float(hull_distance(relative).min())
+    if problem.obstacles and ctrl.shape[1]:
+        centers = np.array([o.center for o in problem.obstacles])
+        rho = np.array([o.radius for o in problem.obstacles])
+        relative = ctrl[:, None] - centers[None, :, None, None, :]  # (N, n_obs, T, 3, 2)
+        clear = float((bezier_min_norm(relative) - rho[None, :, None]).min())
+        clear_lb = float((hull_distance(relative) - rho[None, :, None]).min())
+    return sep, clear, sep_lb, clear_lb
+
+
+# -- sampled geometry ------------------------------------------------------------------------------
 def pairwise_min_distance(positions: np.ndarray) -> float:
     """``min_{i<j,k} ||p_i,k - p_j,k||`` over ``(N, T+1, 2)`` positions (inf for N < 2)."""
     n = positions.shape[0]
@@ -49,16 +190,27 @@ def obstacle_clearance(problem: Problem, positions: np.ndarray) -> float:
 
 
 def check_safety(
-    problem: Problem, states: np.ndarray, controls: np.ndarray, tol: float = SAFETY_TOLERANCE
+    problem: Problem,
+    states: np.ndarray,
+    controls: np.ndarray,
+    tol: float = SAFETY_TOLERANCE,
+    continuous: bool = False,
 ) -> SafetyReport:
-    """Check separation, obstacle clearance, bounds, dynamics, starts and landing."""
+    """Check separation, obstacle clearance, bounds, dynamics, starts and landing.
+
+    The continuous-time margins are always measured; with ``continuous=True`` they are part of
+    the verdict (``>= 2r - tol`` and ``>= r - tol`` over every interval, not only at samples).
+    """
     if not (np.all(np.isfinite(states)) and np.all(np.isfinite(controls))):
         nan = float("nan")
-        return SafetyReport(nan, nan, nan, nan, nan, nan, False, ("trajectory contains NaN",))
+        return SafetyReport(
+            nan, nan, nan, nan, nan, nan, False, ("trajectory contains NaN",), nan, nan, nan, nan, continuous
+        )
     dyn, r = problem.dynamics, problem.radius
     positions = states[..., :2]
     min_sep = pairwise_min_distance(positions)
     clearance = obstacle_clearance(problem, positions)
+    sep_c, clear_c, sep_lb, clear_lb = continuous_margins(problem, states)
     max_speed = float(np.abs(states[..., 2:]).max())
     max_control = float(np.abs(controls).max()) if controls.size else 0.0
     predicted = states[:, :-1] @ dyn.A.T + controls @ dyn.B.T
@@ -72,6 +224,10 @@ def check_safety(
         violations.append(f"pairwise distance {min_sep:.6g} m < 2r = {2 * r:g} m")
     if clearance < r - tol:
         violations.append(f"obstacle clearance {clearance:.6g} m < r = {r:g} m")
+    if continuous and sep_c < 2 * r - tol:
+        violations.append(f"continuous-time pairwise distance {sep_c:.6g} m < 2r = {2 * r:g} m between samples")
+    if continuous and clear_c < r - tol:
+        violations.append(f"continuous-time obstacle clearance {clear_c:.6g} m < r = {r:g} m between samples")
     if max_speed > dyn.v_max + tol:
         violations.append(f"speed {max_speed:.6g} m/s > v_max = {dyn.v_max:g}")
     if max_control > dyn.u_max + tol:
@@ -81,5 +237,17 @@ def check_safety(
     if boundary > tol:
         violations.append(f"start/landing error {boundary:.3g} > {tol:g}")
     return SafetyReport(
-        min_sep, clearance, max_speed, max_control, residual, boundary, not violations, tuple(violations)
+        min_sep,
+        clearance,
+        max_speed,
+        max_control,
+        residual,
+        boundary,
+        not violations,
+        tuple(violations),
+        sep_c,
+        clear_c,
+        sep_lb,
+        clear_lb,
+        continuous,
     )

@@ -5,6 +5,19 @@
          ||p_{i,k} - p_{j,k}||^2 >= (2r + delta)^2          (pairs i < j, k = 1..T)
          ||p_{i,k} - c_o||^2     >= (rho_o + r + delta)^2   (obstacles o, k = 1..T)
 
+With ``inter_sample=True`` (``MechanismOptions.inter_sample_safety``) the sampled separation
+rows are replaced by rows that hold over continuous time. On interval ``k`` the position is the
+quadratic Bezier curve with control points ``P0 = p_k, P1 = p_k + dt/2 v_k, P2 = p_{k+1}``; for
+the relative curve ``Q^m = P_j^m - P_i^m`` of a pair and its midpoint ``w = (Q0 + 2 Q1 + Q2)/4``:
+
+         Q^m' w >= (2r + delta) ||w||      m = 0, 1, 2, every interval k = 0..T-1
+
+so the whole relative curve lies in the halfspace ``{q : n'q >= 2r + delta}``, ``n = w/||w||``
+(a Bezier curve stays in the convex hull of its control points), hence ``||q(t)|| >= 2r + delta``
+for every ``t``. Obstacles likewise with ``R^m = P_i^m - c_o`` and ``rho_o + r + delta``. These are
+also the nominal margins the inter-sample corridor rows (:mod:`planners.halfspaces`) need to
+contain the nominal trajectory for every bounded split.
+
 The solver is built once per shape ``(N, T, n_obstacles, dt)`` and reused: weights, goals
 and obstacle data are parameters; starts, landing and limits are variable bounds.
 """
@@ -51,10 +64,31 @@ ACCEPTED_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
 @dataclass(frozen=True)
 class CentralShape:
+    """What a built Stage-1 solver depends on (the solver cache's key)."""
+
     n_agents: int
     horizon: int
     n_obstacles: int
     dt: float
+    inter_sample: bool = False
+    max_iter: int = 3000
+
+
+#: keeps the norm in the inter-sample rows differentiable at zero (the rows keep it >= 2r)
+_NORM_EPS = 1e-12
+
+
+def _bezier_points(z: ca.SX, state_index: np.ndarray, k: int, dt: float) -> list[ca.SX]:
+    """The control points ``p_k, p_k + dt/2 v_k, p_{k+1}`` of interval ``k`` of one agent."""
+    x_k = select(z, state_index[k])
+    return [x_k[:2], x_k[:2] + 0.5 * dt * x_k[2:], select(z, state_index[k + 1, :2])]
+
+
+def _halfspace_rows(points: list[ca.SX], distance) -> list[ca.SX]:
+    """``Q^m' w - distance ||w|| >= 0`` for the control points ``Q^m`` of one relative curve."""
+    mid = (points[0] + 2 * points[1] + points[2]) / 4
+    norm = ca.sqrt(ca.sumsqr(mid) + _NORM_EPS)
+    return [ca.dot(q, mid) - distance * norm for q in points]
 
 
 @dataclass(frozen=True, eq=False)
@@ -138,20 +172,34 @@ class CentralNLP:
             rows = dynamics_rows(z, s_idx[i], u_idx[i], dyn)
             g.append(rows)
             lbg.append(np.zeros(rows.shape[0]))
-        for k in range(1, T + 1):
-            p = [select(z, s_idx[i, k, :2]) for i in range(n)]
-            for i in range(n):
-                for j in range(i + 1, n):
-                    g.append(ca.sumsqr(p[i] - p[j]) - pair_distance**2)
-                    lbg.append([0.0])
-                for o in range(shape.n_obstacles):
-                    g.append(ca.sumsqr(p[i] - centers[:, o]) - clearances[o] ** 2)
-                    lbg.append([0.0])
+        if shape.inter_sample:
+            for k in range(T):
+                points = [_bezier_points(z, s_idx[i], k, shape.dt) for i in range(n)]
+                for i in range(n):
+                    for j in range(i + 1, n):
+                        relative = [pj - pi for pi, pj in zip(points[i], points[j], strict=True)]
+                        g.extend(_halfspace_rows(relative, pair_distance))
+                        lbg.append(np.zeros(3))
+                    for o in range(shape.n_obstacles):
+                        relative = [p - centers[:, o] for p in points[i]]
+                        g.extend(_halfspace_rows(relative, clearances[o]))
+                        lbg.append(np.zeros(3))
+        else:
+            for k in range(1, T + 1):
+                p = [select(z, s_idx[i, k, :2]) for i in range(n)]
+                for i in range(n):
+                    for j in range(i + 1, n):
+                        g.append(ca.sumsqr(p[i] - p[j]) - pair_distance**2)
+                        lbg.append([0.0])
+                    for o in range(shape.n_obstacles):
+                        g.append(ca.sumsqr(p[i] - centers[:, o]) - clearances[o] ** 2)
+                        lbg.append([0.0])
         g = ca.vertcat(*g)
         self._lbg = np.concatenate([np.asarray(v, dtype=float) for v in lbg])
         n_dyn = n * T * 4
         self._ubg = np.concatenate([np.zeros(n_dyn), np.full(g.shape[0] - n_dyn, np.inf)])
         options = dict(IPOPT_OPTIONS)
+        options["ipopt.max_iter"] = shape.max_iter
         options.update(ipopt_options or {})
         self._solver = ca.nlpsol("central_nlp", "ipopt", {"x": z, "p": params, "f": cost_scale * cost, "g": g}, options)
 
