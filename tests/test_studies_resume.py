@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 import pandas as pd
+import pytest
 
 from aam_vcg_env.studies.common import StudySettings
 from aam_vcg_env.studies.store import ResultStore
@@ -37,12 +38,13 @@ def stored_rows(path: Path) -> int:
         return 0
 
 
-def test_killed_sweep_resumes_without_duplicate_or_lost_rows(tmp_path):
+@pytest.mark.parametrize("workers", [1, 2])
+def test_killed_sweep_resumes_without_duplicate_or_lost_rows(tmp_path, workers):
     out = tmp_path / "sweep"
     store_path = out / "store.sqlite"
     argv = [
         sys.executable, "-m", "aam_vcg_env", "sweep", "--scenario", "compact", "--agents", "2", "--agent", "1",
-        "--variants", ",".join(VARIANTS), "--multipliers", GRID, "--workers", "2", "--out", str(out),
+        "--variants", ",".join(VARIANTS), "--multipliers", GRID, "--workers", str(workers), "--out", str(out),
         "--quiet", "--no-figures",
     ]  # fmt: skip
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))  # the modules of this process
@@ -70,7 +72,7 @@ def test_killed_sweep_resumes_without_duplicate_or_lost_rows(tmp_path):
     assert all(r["status"] == "ok" for r in before.values())
 
     resumed = run_sweep(
-        StudySettings(out=out, workers=1, quiet=True, figures=False),
+        StudySettings(out=out, workers=3 - workers, quiet=True, figures=False),
         scenario="compact", n_agents=2, variants=VARIANTS, agent=1, multipliers=GRID,
     )  # fmt: skip
     assert resumed.cached == killed_at and resumed.computed == TOTAL - killed_at

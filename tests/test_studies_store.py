@@ -206,3 +206,25 @@ def test_progress_lines_show_rate_and_eta():
     assert lines[-1].startswith("montecarlo: 4/4 tasks,") and "task/s" in lines[-1] and "ETA 0:00:00" in lines[-1]
     assert isinstance(make_progress(quiet=True), QuietProgress)
     assert isinstance(make_progress(quiet=False), (BarProgress, LineProgress))
+
+
+def test_runner_commits_each_task_before_computing_the_next(tmp_path, monkeypatch):
+    """In process (workers=1) a task's row is in the store before the next task starts."""
+    from aam_vcg_env.studies import runner as runner_module
+
+    with ResultStore(tmp_path) as store:
+        committed_before = []
+
+        def fake_execute(payload):
+            committed_before.append(len(store))
+            return fake_result(2)
+
+        monkeypatch.setattr(runner_module, "execute_task", fake_execute)
+        tasks = [Task.make(COMPACT, "P4", [1, lam]) for lam in (0.1, 1.0, 10.0, 1.0)]  # one duplicate
+        runner = runner_module.StudyRunner(store, InlineExecutor)
+        results = runner.run_batch(tasks)
+        assert committed_before == [0, 1, 2] and len(results) == 3 and runner.computed == 3
+        again = runner_module.StudyRunner(store, lambda: pytest.fail("no executor needed"))
+        stored = again.run_batch(tasks)
+        assert set(stored) == set(results) and again.computed == 0 and again.cached == 3
+        assert all(stored[k]["utility"] == results[k]["utility"] for k in results)

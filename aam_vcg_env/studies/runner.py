@@ -4,7 +4,8 @@
 only when some task is missing, so a finished study starts no worker) and a progress display.
 
 - :meth:`StudyRunner.run_batch` runs a list of tasks (duplicates by key run once) and returns
-  ``{key: result}``; results are stored in completion order, each in its own transaction.
+  ``{key: result}``; it keeps a bounded window of tasks submitted (twice the executor's workers,
+  one for the in-process executor) and stores each result in its own transaction as it arrives.
 - :meth:`StudyRunner.evaluate` runs one task and waits for it; it is thread-safe, so adaptive
   searches (the probe's best-response refinement) run as threads that share the executor.
 
@@ -16,7 +17,7 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Callable, Sequence
-from concurrent.futures import Future, as_completed
+from concurrent.futures import FIRST_COMPLETED, Future, wait
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
@@ -80,12 +81,22 @@ class StudyRunner:
         try:
             if todo:
                 executor = self.executor()
-                futures = {executor.submit(execute_task, t.to_dict()): t for t in todo}
+                # a bounded window of submitted tasks: each result is committed as soon as it is
+                # back (an in-process executor computes on submit, so its window is one task)
+                window = 1 if executor.workers == 1 else 2 * int(executor.workers)
+                pending = iter(todo)
+                inflight: dict[Future, Task] = {}
                 try:
-                    for future in as_completed(futures):
-                        task = futures[future]
-                        done[task.key] = self._record(task, future.result())
-                        self.progress.advance()
+                    while True:
+                        while len(inflight) < window and (task := next(pending, None)) is not None:
+                            inflight[executor.submit(execute_task, task.to_dict())] = task
+                        if not inflight:
+                            break
+                        finished, _ = wait(inflight, return_when=FIRST_COMPLETED)
+                        for future in finished:
+                            task = inflight.pop(future)
+                            done[task.key] = self._record(task, future.result())
+                            self.progress.advance()
                 except BrokenProcessPool as exc:
                     raise RuntimeError(
                         f"a worker process died ({exc}); {len(self.store)} finished tasks are kept in "
