@@ -10,7 +10,7 @@ from planners.allocation import Allocation, allocate, costs_of, solve_in_corrido
 from planners.errors import ValidationError
 from planners.options import VARIANTS, MechanismOptions
 from planners.outcome import Outcome
-from planners.problem import Problem, as_report_multipliers, reported_weights
+from planners.problem import COST_LIMIT, Problem, as_report_multipliers, cost_bound, reported_weights
 from planners.results import TrajectorySet
 from planners.safety import check_safety
 from planners.solver_cache import SolverCache, default_cache
@@ -50,6 +50,14 @@ def run(
         )
     opts = MechanismOptions(**options)
     lam = as_report_multipliers(multipliers, problem.n_agents)
+    for i, agent in enumerate(problem.agents):
+        bound = cost_bound(agent, problem.dynamics, problem.horizon) * float(lam[i].max())
+        if not bound <= COST_LIMIT:
+            raise ValidationError(
+                "multipliers",
+                f"agent {i}'s multiplier {float(lam[i].max()):g} makes its reported cost reach {bound:.3g} > "
+                f"{COST_LIMIT:g} (double precision overflows at 1.8e308)",
+            )
     cache = cache if cache is not None else default_cache()
     started = time.perf_counter()
 

@@ -15,6 +15,10 @@ from planners.errors import ValidationError, finite_number
 
 STATE_DIM = 4  # x = [px, py, vx, vy]
 CONTROL_DIM = 2  # u = [ax, ay]
+#: largest admissible bound on one agent's (true or reported) cost: double precision overflows at
+#: 1.8e308, and Stage 1 sums the costs of all agents, so weights (times multipliers) whose cost
+#: could exceed this are refused up front instead of turning into inf / NaN inside a solver
+COST_LIMIT = 1e290
 
 
 def _frozen_array(value, name: str, shape: tuple[int, ...]) -> np.ndarray:
@@ -29,6 +33,21 @@ def _frozen_array(value, name: str, shape: tuple[int, ...]) -> np.ndarray:
         raise ValidationError(name, "contains NaN or infinite entries")
     arr.setflags(write=False)
     return arr
+
+
+def cost_bound(agent: AgentSpec, dynamics: Dynamics, horizon: int) -> float:
+    """An upper bound on ``J_i`` (true weights) over every trajectory within the bounds.
+
+    With componentwise bounds each position error is at most ``|x0 - goal| + v_max T dt`` and each
+    velocity error ``2 v_max``, so with ``E`` the largest of them
+    ``J <= (T + 1) (16 max(|Q|, |Qf|) E^2 + 4 max|R| u_max^2)`` (``|.|`` the largest entry).
+    """
+    reach = float(np.abs(agent.goal[:2] - agent.x0[:2]).max()) + dynamics.v_max * horizon * dynamics.dt
+    error = max(reach, 2.0 * dynamics.v_max)
+    with np.errstate(over="ignore"):
+        state = 16.0 * max(float(np.abs(agent.Q).max()), float(np.abs(agent.Qf).max())) * error**2
+        control = 4.0 * float(np.abs(agent.R).max()) * dynamics.u_max**2
+        return float((horizon + 1) * (state + control))
 
 
 def _check_psd(matrix: np.ndarray, name: str) -> None:
@@ -159,6 +178,14 @@ class Problem:
         dyn, r, delta = self.dynamics, self.radius, self.separation_margin
         if np.any(np.abs(agent.x0[2:]) > dyn.v_max):
             raise ValidationError(f"agents[{i}].x0", f"start velocity exceeds v_max = {dyn.v_max}")
+        bound = cost_bound(agent, dyn, self.horizon)
+        if not bound <= COST_LIMIT:
+            largest = max(("Q", "Qf", "R"), key=lambda name: float(np.abs(getattr(agent, name)).max()))
+            raise ValidationError(
+                f"agents[{i}].{largest}",
+                f"weights too large: a cost within the bounds can reach {bound:.3g} > {COST_LIMIT:g} "
+                "(double precision overflows at 1.8e308)",
+            )
         for j, obs in enumerate(self.obstacles):
             for label, point in (("x0", agent.x0[:2]), ("goal", agent.goal[:2])):
                 gap = float(np.linalg.norm(point - obs.center)) - obs.radius - r

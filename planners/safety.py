@@ -99,6 +99,11 @@ def hull_distance(ctrl: np.ndarray) -> np.ndarray:
     A lower bound on ``min_s ||Q(s)||`` for the Bezier curve with these control points.
     Degenerate (collinear) triangles are the union of their edges.
     """
+    with np.errstate(over="ignore", invalid="ignore"):
+        return _hull_distance(ctrl)
+
+
+def _hull_distance(ctrl: np.ndarray) -> np.ndarray:
     q0, q1, q2 = ctrl[..., 0, :], ctrl[..., 1, :], ctrl[..., 2, :]
     edges = np.minimum(np.minimum(_segment_distance(q0, q1), _segment_distance(q1, q2)), _segment_distance(q2, q0))
     c0, c1, c2 = _cross(q1 - q0, -q0), _cross(q2 - q1, -q1), _cross(q0 - q2, -q2)
@@ -116,6 +121,11 @@ def bezier_min_norm(ctrl: np.ndarray) -> np.ndarray:
     ``>= 0`` holds one local minimum, found by bisection. The result is the least of those and
     of the endpoints (and the piece boundaries).
     """
+    with np.errstate(over="ignore", invalid="ignore"):  # overflow (positions ~1e154) gives inf, not a warning
+        return _bezier_min_norm(ctrl)
+
+
+def _bezier_min_norm(ctrl: np.ndarray) -> np.ndarray:
     q0, q1, q2 = ctrl[..., 0, :], ctrl[..., 1, :], ctrl[..., 2, :]
     a, b, c = q0, 2.0 * (q1 - q0), q0 - 2.0 * q1 + q2
     g0, g1, g2, g3 = _dot(a, b), _dot(b, b) + 2.0 * _dot(a, c), 3.0 * _dot(b, c), 2.0 * _dot(c, c)
@@ -220,21 +230,21 @@ def check_safety(
         boundary = max(boundary, float(np.abs(states[i, 0] - agent.x0).max()))
         boundary = max(boundary, float(np.abs(states[i, agent.landing_step :] - agent.goal).max()))
     violations = []
-    if min_sep < 2 * r - tol:
+    if not min_sep >= 2 * r - tol:  # written so that a NaN margin is a violation
         violations.append(f"pairwise distance {min_sep:.6g} m < 2r = {2 * r:g} m")
-    if clearance < r - tol:
+    if not clearance >= r - tol:
         violations.append(f"obstacle clearance {clearance:.6g} m < r = {r:g} m")
-    if continuous and sep_c < 2 * r - tol:
+    if continuous and not sep_c >= 2 * r - tol:
         violations.append(f"continuous-time pairwise distance {sep_c:.6g} m < 2r = {2 * r:g} m between samples")
-    if continuous and clear_c < r - tol:
+    if continuous and not clear_c >= r - tol:
         violations.append(f"continuous-time obstacle clearance {clear_c:.6g} m < r = {r:g} m between samples")
-    if max_speed > dyn.v_max + tol:
+    if not max_speed <= dyn.v_max + tol:
         violations.append(f"speed {max_speed:.6g} m/s > v_max = {dyn.v_max:g}")
-    if max_control > dyn.u_max + tol:
+    if not max_control <= dyn.u_max + tol:
         violations.append(f"control {max_control:.6g} > u_max = {dyn.u_max:g}")
-    if residual > tol:
+    if not residual <= tol:
         violations.append(f"dynamics residual {residual:.3g} > {tol:g}")
-    if boundary > tol:
+    if not boundary <= tol:
         violations.append(f"start/landing error {boundary:.3g} > {tol:g}")
     return SafetyReport(
         min_sep,

@@ -1,0 +1,340 @@
+"""Fault injection with real inputs and options (issue 6): every failure mode is reachable, ends in
+its documented status and fallback, keeps the environment running, and never returns an unsafe
+trajectory as ``ok``. No solver is mocked: each failure is produced by the solvers themselves.
+
+| route                                                      | status             |
+| ---------------------------------------------------------- | ------------------ |
+| ``stage1_solver="ipopt", stage1_max_iter=2``               | ``stage1_failed``  |
+| two agents that must pass a tunnel single file, landing    | ``stage1_failed``  |
+|   too tight for the one behind (each alone is feasible)    |                    |
+| agents ``2e154`` m apart (squared distances overflow: NaN  | ``stage1_failed``  |
+|   / Inf inside the Stage-1 solvers)                        |                    |
+| ``qp_max_iter=1`` (P4: Stage 2; P5: the joint QP)          | ``corridor_failed``|
+| ``bounded_mixing=False`` (the paper's ``mu in [0, 1]``)    | ``final_infeasible``|
+| a per-term misreport and a QP iteration limit the final    | ``execution_failed``|
+|   re-solves meet but an execution QP does not              |                    |
+| a QP iteration limit one leave-one-out run misses          | ``pivot_failed``   |
+| ``continuous_safety=True`` without ``inter_sample_safety`` | ``unsafe``         |
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import aam_vcg_env
+import planners
+from aam_vcg_env import scenarios
+from aam_vcg_env.rewards import utility_scale
+
+S = planners.Status
+FAILED = (S.STAGE1_FAILED, S.CORRIDOR_FAILED, S.FINAL_INFEASIBLE, S.EXECUTION_FAILED)
+COMPACT2, COMPACT3 = scenarios.get("compact", n_agents=2), scenarios.get("compact", n_agents=3)
+#: compact(2) with a per-term misreport of agent 1: its reported Q/R ratio differs from its true one,
+#: so its execution QP (true type) is a different problem from its final re-solve (reported type)
+PER_TERM = [[1.0, 1.0], [0.01, 100.0]]
+
+
+def tight_tunnel(distance: float = 8.6, landing_step: int = 13) -> planners.Problem:
+    """Two agents side by side (0.62 m apart) that must pass a 1 m opening single file, both landing
+    after ``distance`` m in 1.3 s: each alone can, the one passing second cannot."""
+    Q, R = np.diag([1.0, 1.0, 0.1, 0.1]), 0.01 * np.eye(2)
+    walls = (planners.Obstacle(center=(0.0, 2.5), radius=2.0), planners.Obstacle(center=(0.0, -2.5), radius=2.0))
+    agents = tuple(
+        planners.AgentSpec(
+            x0=[-distance / 2, y, 0, 0], goal=[distance / 2, y, 0, 0], landing_step=landing_step, Q=Q, Qf=Q, R=R
+        )
+        for y in (0.31, -0.31)
+    )
+    return planners.Problem(agents=agents, obstacles=walls, name="tight-tunnel")
+
+
+def far_apart(distance: float = 1e154) -> planners.Problem:
+    """Two agents ``2 distance`` m apart, each moving 1 m: valid input, but ``||p_i - p_j||^2``
+    overflows double precision inside Stage 1 (the only real route to NaN inside a solver left once
+    validation refuses weights and multipliers whose costs could overflow)."""
+    Q, R = np.eye(4), np.eye(2)
+    agents = (
+        planners.AgentSpec(x0=[distance, 0, 0, 0], goal=[distance + 1, 0, 0, 0], landing_step=10, Q=Q, Qf=Q, R=R),
+        planners.AgentSpec(x0=[-distance, 0, 0, 0], goal=[-distance - 1, 0, 0, 0], landing_step=10, Q=Q, Qf=Q, R=R),
+    )
+    return planners.Problem(agents=agents, name="far-apart")
+
+
+def assert_failed_contract(outcome: planners.Outcome, status: planners.Status, tmp_path) -> dict:
+    """A failed run: its status and a message, no allocation numbers (NaN), nothing called safe,
+    and a strict-JSON file (null for NaN) whose identities check."""
+    assert outcome.status is status, (outcome.status, outcome.message)
+    assert outcome.message
+    assert not outcome.safe and not outcome.ok
+    for name in ("true_cost", "utility") + (() if outcome.variant == "P1" else ("transfer",)):
+        assert np.all(np.isnan(getattr(outcome, name))), name
+    assert np.isnan(outcome.social_valuation)
+    assert np.all(np.isnan(outcome.states)) and np.all(np.isnan(outcome.controls))
+    path = outcome.save_json(tmp_path / f"{status.value}.json")
+    data = json.loads(path.read_text(), parse_constant=lambda c: pytest.fail(f"non-strict JSON constant {c}"))
+    assert data["status"] == status.value and data["safe"] is False
+    assert data["social_valuation"] is None and data["min_separation_continuous"] is None
+    assert planners.check_outcome_identities(data) == []
+    return data
+
+
+def assert_env_survives(config: dict, multipliers, status: planners.Status, problem: planners.Problem) -> None:
+    """The environment steps through the failure (finite rewards: ``failure_utility * s_i``) round
+    after round, shows the status in every info, and keeps running: a reset and another episode
+    work the same way. Without an allocation the infos hold no numbers (None); an ``unsafe`` run
+    keeps its numbers in the infos (to inspect) but is rewarded as a failure."""
+    env = aam_vcg_env.parallel_env(**config, failure_utility=-7.0, rounds=2)
+    expected = -7.0 * utility_scale(problem)
+    for seed in (0, 1):
+        env.reset(seed=seed)
+        for _ in range(2):
+            actions = {a: env.codec.to_action(m) for a, m in zip(env.agents, multipliers, strict=True)}
+            _, rewards, terminations, _, infos = env.step(actions)
+            assert env.last_outcome.status is status
+            assert [rewards[a] for a in env.possible_agents] == pytest.approx(expected.tolist(), rel=1e-12)
+            assert all(np.isfinite(r) for r in rewards.values())
+            for i, info in enumerate(infos.values()):
+                assert info["status"] == status.value and info["safe"] is False
+                assert info["cumulative_transfer"] == 0.0  # a failed round charges nothing
+                if status is S.UNSAFE:
+                    assert info["utility"] == env.last_outcome.utility[i] != info["reward"]
+                else:
+                    assert info["utility"] is None
+        assert all(terminations.values()) and env.agents == []
+
+
+# -- stage1_failed ---------------------------------------------------------------------------------------
+def test_stage1_iteration_limit(tmp_path):
+    outcome = planners.run(COMPACT2, [1.0, 100.0], "P4", stage1_solver="ipopt", stage1_max_iter=2)
+    assert_failed_contract(outcome, S.STAGE1_FAILED, tmp_path)
+    assert "Maximum_Iterations_Exceeded" in outcome.message
+    assert outcome.solver_records[0].stage == "stage1" and not outcome.solver_records[0].success
+    assert outcome.central_calls == COMPACT2.n_agents + 2  # one pipeline's calls, no leave-one-out runs
+    # the same limit with the SCP Stage 1 (it has its own iteration rule; IPOPT is only its fallback)
+    assert planners.run(COMPACT2, [1.0, 100.0], "P4", stage1_max_iter=2).ok
+
+
+def test_stage1_iteration_limit_in_the_environment():
+    config = {
+        "scenario": "compact",
+        "n_agents": 2,
+        "mechanism_options": {"stage1_solver": "ipopt", "stage1_max_iter": 2},
+    }
+    assert_env_survives(config, (1.0, 100.0), S.STAGE1_FAILED, COMPACT2)
+
+
+def test_infeasible_stage1_once_agents_must_pass_in_turn(tmp_path):
+    problem = tight_tunnel()
+    for i in range(2):  # each agent alone makes it in time
+        assert planners.run(problem.without(1 - i), [1.0], "P4").ok
+    for solver in ("ipopt", "scp"):
+        outcome = planners.run(problem, [1.0, 1.0], "P4", stage1_solver=solver)
+        assert_failed_contract(outcome, S.STAGE1_FAILED, tmp_path)
+        assert "Infeasible_Problem_Detected" in outcome.message
+    # two steps more and the second agent makes it too
+    assert planners.run(tight_tunnel(landing_step=15), [1.0, 1.0], "P4").ok
+
+
+def test_infeasible_stage1_in_the_environment():
+    problem = tight_tunnel()
+    assert_env_survives({"scenario": problem}, (1.0, 1.0), S.STAGE1_FAILED, problem)
+
+
+OVERFLOW = pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")  # the point of these tests
+
+
+@OVERFLOW
+@pytest.mark.parametrize("solver", ["ipopt", "scp"])
+def test_nan_inside_the_stage1_solver(tmp_path, solver):
+    """Overflowing squared distances put Inf / NaN into the NLP's constraint values (IPOPT:
+    ``Invalid_Number_Detected``; the SCP QP fails and its IPOPT fallback too): a status, not a number."""
+    outcome = planners.run(far_apart(), [1.0, 1.0], "P4", stage1_solver=solver)
+    assert_failed_contract(outcome, S.STAGE1_FAILED, tmp_path)
+    assert "Invalid_Number_Detected" in outcome.message
+
+
+@OVERFLOW
+def test_nan_route_in_the_environment():
+    problem = far_apart()
+    assert_env_survives({"scenario": problem}, (1.0, 1.0), S.STAGE1_FAILED, problem)
+
+
+@OVERFLOW
+@pytest.mark.parametrize("distance", [1e153, 1e154])
+@pytest.mark.parametrize(("variant", "solver"), [("P2", "scp"), ("P2", "ipopt"), ("P4", "scp")])
+def test_garbage_at_the_edge_of_precision_is_never_ok(distance, variant, solver):
+    """At 1e153 m the solvers run out of precision (an SCP "converges" to trajectories at 1e137 m/s):
+    whatever they return, the independent check keeps it from being reported as ok."""
+    outcome = planners.run(far_apart(distance), [1.0, 1.0], variant, stage1_solver=solver)
+    assert not outcome.ok and not outcome.safe
+    assert outcome.status in FAILED + (S.UNSAFE,)
+
+
+# -- corridor_failed ---------------------------------------------------------------------------------------
+@pytest.mark.parametrize(("variant", "needle"), [("P4", "Stage-2 corridor QP failed"), ("P5", "joint corridor QP")])
+def test_corridor_qp_iteration_limit(tmp_path, variant, needle):
+    """PIQP stops at the limit; the IPOPT fallback (same limit) stops too: ``corridor_failed``."""
+    outcome = planners.run(COMPACT2, [1.0, 100.0], variant, qp_max_iter=1)
+    assert_failed_contract(outcome, S.CORRIDOR_FAILED, tmp_path)
+    assert needle in outcome.message and "ipopt after piqp" in outcome.message
+    failed = [r for r in outcome.solver_records if not r.success]
+    assert failed and all("Maximum_Iterations_Exceeded" in r.return_status for r in failed)
+
+
+def test_corridor_failure_in_the_environment():
+    config = {"scenario": "compact", "n_agents": 2, "variant": "P5", "mechanism_options": {"qp_max_iter": 1}}
+    assert_env_survives(config, (1.0, 100.0), S.CORRIDOR_FAILED, COMPACT2)
+
+
+# -- final_infeasible ----------------------------------------------------------------------------------------
+def test_unbounded_mixing_final_reallocation_is_infeasible(tmp_path):
+    """The paper's ``mu in [0, 1]``: the reconciled split leaves an agent's fixed start or goal
+    outside its corridor. The bounded form (the default) is feasible by construction."""
+    outcome = planners.run(COMPACT3, [1.0, 1.0, 1.0], "P4", bounded_mixing=False)
+    assert_failed_contract(outcome, S.FINAL_INFEASIBLE, tmp_path)
+    assert "final corridor re-solve failed for agent(s)" in outcome.message
+    final = [r for r in outcome.solver_records if r.stage == "final"]
+    assert any(not r.success for r in final)
+    assert planners.run(COMPACT3, [1.0, 1.0, 1.0], "P4").ok
+
+
+def test_final_infeasible_in_the_environment():
+    config = {"scenario": "compact", "n_agents": 3, "mechanism_options": {"bounded_mixing": False}}
+    assert_env_survives(config, (1.0, 1.0, 1.0), S.FINAL_INFEASIBLE, COMPACT3)
+
+
+# -- execution_failed ----------------------------------------------------------------------------------------
+def execution_failure_limit() -> int:
+    """A QP iteration limit at which compact(2) under P1 with :data:`PER_TERM` allocates (every final
+    re-solve succeeds) but agent 1's execution QP fails (PIQP and its IPOPT fallback)."""
+    for limit in range(6, 30):
+        outcome = planners.run(COMPACT2, PER_TERM, "P1", qp_max_iter=limit)
+        if outcome.status is S.EXECUTION_FAILED:
+            return limit
+    pytest.fail("no QP iteration limit separates the final re-solves from the execution QP")
+
+
+def test_execution_qp_failure(tmp_path):
+    limit = execution_failure_limit()
+    outcome = planners.run(COMPACT2, PER_TERM, "P1", qp_max_iter=limit)
+    assert_failed_contract(outcome, S.EXECUTION_FAILED, tmp_path)
+    assert "execution QP failed for agent(s) [1]" in outcome.message
+    # the allocation itself succeeded: its reported costs are kept, the executed trajectories are not
+    assert outcome.allocation.ok and np.all(np.isfinite(outcome.reported_cost))
+    records = {r.stage: r for r in outcome.solver_records if not r.success}
+    assert set(records) == {"execution"}
+    assert planners.run(COMPACT2, PER_TERM, "P1").ok  # the default limit
+
+
+def test_execution_failure_in_the_environment():
+    config = {
+        "scenario": "compact",
+        "n_agents": 2,
+        "variant": "P1",
+        "report": "per_term",
+        "mechanism_options": {"qp_max_iter": execution_failure_limit()},
+    }
+    assert_env_survives(config, PER_TERM, S.EXECUTION_FAILED, COMPACT2)
+
+
+# -- pivot_failed ----------------------------------------------------------------------------------------------
+def pivot_failure_limit() -> int:
+    """A QP iteration limit at which compact(3) under P3 allocates but a leave-one-out pipeline fails."""
+    lam = scenarios.nominal_multipliers(3)
+    for limit in range(6, 30):
+        if planners.run(COMPACT3, lam, "P3", qp_max_iter=limit).status is S.PIVOT_FAILED:
+            return limit
+    pytest.fail("no QP iteration limit separates the allocation from a leave-one-out run")
+
+
+def test_pivot_failure_falls_back_to_zero_transfer():
+    limit = pivot_failure_limit()
+    lam = scenarios.nominal_multipliers(3)
+    outcome = planners.run(COMPACT3, lam, "P3", qp_max_iter=limit)
+    assert outcome.status is S.PIVOT_FAILED and "pivot fallback" in outcome.message
+    # the allocation and the execution are fine and checked safe
+    assert outcome.safe and np.all(np.isfinite(outcome.utility))
+    fallback = [i for i, source in enumerate(outcome.pivot_source) if source == "fallback"]
+    assert fallback
+    reported = outcome.reported_cost
+    for i in fallback:  # the pivot is the others' reported cost in y*: a zero transfer
+        assert outcome.pivot_cost[i] == pytest.approx(reported.sum() - reported[i], rel=1e-12)
+        assert outcome.transfer[i] == pytest.approx(0.0, abs=1e-9 * reported.sum())
+    data = outcome.to_dict()
+    assert data["status"] == "pivot_failed"
+    assert [a["pivot_source"] for a in data["agents"]] == list(outcome.pivot_source)
+
+
+def test_pivot_failure_keeps_the_utilities_in_the_environment():
+    limit = pivot_failure_limit()
+    env = aam_vcg_env.parallel_env(
+        scenario="compact", n_agents=3, variant="P3", mechanism_options={"qp_max_iter": limit}
+    )
+    env.reset(seed=0)
+    lam = scenarios.nominal_multipliers(3)
+    _, rewards, _, _, infos = env.step({a: env.codec.to_action(m) for a, m in zip(env.agents, lam, strict=True)})
+    assert env.last_outcome.status is S.PIVOT_FAILED
+    assert [rewards[a] for a in env.possible_agents] == pytest.approx(env.last_outcome.utility.tolist(), rel=1e-12)
+    assert all(info["status"] == "pivot_failed" and info["safe"] is True for info in infos.values())
+    assert env.cumulative_transfer == pytest.approx(env.last_outcome.transfer)
+
+
+# -- unsafe ------------------------------------------------------------------------------------------------------
+def test_continuous_check_without_inter_sample_corridors_is_unsafe(tmp_path):
+    """The sampled plan of compact(3) cuts a wall corner between samples: with the continuous-time
+    check in the verdict it is ``unsafe``; with the inter-sample corridors it is certified ok."""
+    lam = scenarios.nominal_multipliers(3)
+    outcome = planners.run(COMPACT3, lam, "P4", continuous_safety=True)
+    assert outcome.status is S.UNSAFE and not outcome.safe
+    assert "continuous-time obstacle clearance" in outcome.message
+    # the trajectories and numbers are still reported (so the violation can be inspected) ...
+    assert np.all(np.isfinite(outcome.states)) and np.all(np.isfinite(outcome.utility))
+    assert outcome.min_obstacle_clearance_continuous < COMPACT3.radius - 1e-3
+    data = outcome.to_dict()
+    assert data["status"] == "unsafe" and data["safe"] is False and data["continuous_safety"] is True
+    # ... and enforcing inter-sample safety fixes it
+    strict = planners.run(COMPACT3, lam, "P4", inter_sample_safety=True)
+    assert strict.ok and strict.safe and strict.safety.continuous
+
+
+def test_unsafe_in_the_environment():
+    """``unsafe`` is a failure for the rewards: every agent gets ``failure_utility * s_i``."""
+    config = {"scenario": "compact", "n_agents": 3, "mechanism_options": {"continuous_safety": True}}
+    assert_env_survives(config, scenarios.nominal_multipliers(3), S.UNSAFE, COMPACT3)
+
+
+# -- overflow is refused up front -----------------------------------------------------------------------------------
+def test_multipliers_whose_cost_would_overflow_are_a_validation_error():
+    with pytest.raises(planners.ValidationError) as info:
+        planners.run(COMPACT2, [1e300, 1.0], "P4")
+    assert info.value.field == "multipliers" and "overflow" in info.value.reason
+    outcome = planners.run(COMPACT2, [1e200, 1.0], "P2")  # huge but representable: numbers stay finite
+    assert outcome.ok and np.all(np.isfinite(outcome.transfer)) and np.all(np.isfinite(outcome.utility))
+
+
+def test_weights_whose_cost_would_overflow_are_a_validation_error():
+    agent = COMPACT2.agents[0]
+    with pytest.raises(planners.ValidationError) as info:
+        planners.Problem(agents=(planners.AgentSpec(agent.x0, agent.goal, 30, 1e290 * agent.Q, agent.Qf, agent.R),))
+    assert info.value.field == "agents[0].Q" and "overflow" in info.value.reason
+
+
+# -- across every route: nothing unsafe is ok ------------------------------------------------------------------------
+def test_no_route_returns_an_unsafe_ok_outcome():
+    runs = [
+        (COMPACT2, [1.0, 100.0], "P4", {"stage1_solver": "ipopt", "stage1_max_iter": 2}),
+        (tight_tunnel(), [1.0, 1.0], "P4", {}),
+        (COMPACT3, [1.0, 1.0, 1.0], "P4", {"bounded_mixing": False}),
+        (COMPACT2, [1.0, 100.0], "P5", {"qp_max_iter": 1}),
+        (COMPACT3, scenarios.nominal_multipliers(3), "P4", {"continuous_safety": True}),
+        (COMPACT3, scenarios.nominal_multipliers(3), "P4", {"inter_sample_safety": True}),
+    ]
+    for problem, lam, variant, options in runs:
+        outcome = planners.run(problem, lam, variant, **options)
+        report = planners.check_safety(problem, outcome.states, outcome.controls, continuous=outcome.safety.continuous)
+        assert outcome.safe == report.safe
+        if outcome.status in (S.OK, S.PIVOT_FAILED):
+            assert report.safe, (options, report.violations)
