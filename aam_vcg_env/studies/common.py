@@ -70,8 +70,9 @@ class StudyResult:
 
 
 def _git_state() -> dict[str, Any]:
-    """The commit of the planner code that ran (``planners``' checkout) and whether it had local
-    changes; ``AAM_VCG_COMMIT`` names the commit of an exported tree without ``.git``."""
+    """The code this process imported: where ``planners`` was loaded from, the commit of that
+    checkout and whether it had local changes, taken when the study starts (worker processes
+    import the same tree). ``AAM_VCG_COMMIT`` names the commit of an exported tree without ``.git``."""
     root = Path(planners.__file__).resolve().parents[1]
     state: dict[str, Any] = {"git_commit": os.environ.get("AAM_VCG_COMMIT"), "git_dirty": None}
     try:
@@ -86,7 +87,7 @@ def _git_state() -> dict[str, Any]:
             state = {"git_commit": out.stdout.strip(), "git_dirty": bool(dirty.stdout.strip())}
     except (OSError, subprocess.SubprocessError):
         pass
-    return state
+    return {"code_path": str(root), **state}
 
 
 class Study:
@@ -105,6 +106,7 @@ class Study:
             make_progress(settings.quiet),
         )
         self.started = time.monotonic()
+        self.code = _git_state()  # before any task runs: the tree the workers will import
         self.tables: list[dict[str, Any]] = []
         self.figures: list[dict[str, Any]] = []
         self.data: list[str] = []
@@ -171,7 +173,7 @@ class Study:
             "stored_rows": len(self.store),
             "wall_s": round(time.monotonic() - self.started, 3),
             "finished_at": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-            **_git_state(),
+            **self.code,
             "tables": self.tables,
             "figures": self.figures,
             "data": self.data,
