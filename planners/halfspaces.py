@@ -23,17 +23,20 @@ curve stays in the convex hull of its control points. A *static* halfspace per i
 not work for moving agents: two aircraft following each other ``2r + delta`` apart at 10 m/s
 move 1 m per step along the normal, far more than the ``delta/2`` of slack between their split
 rows. So the split plane of interval ``k`` moves with the nominal pair. With the nominal control
-points ``Pbar``, the direction ``n = w/||w||`` of the nominal relative curve's midpoint
-``w = (Qbar^0 + 2 Qbar^1 + Qbar^2)/4``, anchors ``s^m = n'Pbar_a^m`` and gaps
-``g^m = n'(Pbar_b^m - Pbar_a^m)``, agent ``a`` keeps
+points ``Pbar``, the direction ``n`` that best separates the nominal relative control points
+``Qbar^m = Pbar_b^m - Pbar_a^m`` (it maximizes ``min_m n'Qbar^m``: the direction of the point of
+their convex hull closest to the origin, :func:`separating_direction`), anchors
+``s^m = n'Pbar_a^m`` and gaps ``g^m = n'Qbar^m``, agent ``a`` keeps
 
     n' P_a^m <= s^m + mu_ab,k g^m - r_c          m = 0, 1, 2
 
 (``b`` the mirror row with ``mu_ba = 1 - mu_ab``). The split plane's offset is then the Bezier
 curve with control points ``s^m + mu g^m``, both agents' curves stay ``r_c`` on either side of
-it, and ``n'(p_b(t) - p_a(t)) >= 2 r_c`` for every ``t`` of the interval. Obstacles: the tangent
-plane of the inflated disc normal to the nominal curve's midpoint direction, for all three
-control points. Stage 1 keeps ``g^m >= 2r + delta`` (its inter-sample rows, same directions), so
+it, and ``n'(p_b(t) - p_a(t)) >= 2 r_c`` for every ``t`` of the interval. Obstacles: the plane
+normal to the best separating direction of ``Pbar_a^m - c_o``, for all three control points.
+Stage 1's inter-sample rows certify each interval with *some* direction (the NLP: the relative
+curve's midpoint; SCP: the midpoint at the previous iterate), so the best direction keeps
+``g^m >= 2r + delta`` too, and
 the mixing bounds ``[r_c/d_eff, 1 - r_c/d_eff]`` with ``d_eff = min(d_k, g^0, g^1, g^2)`` keep
 the nominal trajectory feasible for every reconciled split, as without the option.
 
@@ -49,7 +52,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planners.problem import Problem
-from planners.safety import bezier_control_points
+from planners.safety import bezier_control_points, hull_closest_point
 
 
 def corridor_radius(problem: Problem) -> float:
@@ -141,18 +144,26 @@ def build_halfspaces(problem: Problem, positions: np.ndarray, states: np.ndarray
         return Halfspaces(normal, anchor, gap, obstacle_normal, obstacle_offset, r_c)
     ctrl = bezier_control_points(states, problem.dynamics.dt)  # (N, T, 3, 2)
     relative = ctrl[None] - ctrl[:, None]  # [a, b] = Pbar_b - Pbar_a
-    mid = (relative[..., 0, :] + 2 * relative[..., 1, :] + relative[..., 2, :]) / 4
-    length = np.linalg.norm(mid, axis=-1)
-    i_normal = np.where(eye[..., None], 0.0, mid / np.where(length > 0, length, 1.0)[..., None])
+    i_normal = np.where(eye[..., None], 0.0, separating_direction(relative))
     i_anchor = np.einsum("abkc,akmc->abkm", i_normal, ctrl)
     i_gap = np.einsum("abkc,abkmc->abkm", i_normal, relative)
     to_agent = ctrl[:, None] - centers[None, :, None, None, :]  # [a, o] = Pbar_a - c_o
-    mid = (to_agent[..., 0, :] + 2 * to_agent[..., 1, :] + to_agent[..., 2, :]) / 4
-    length = np.linalg.norm(mid, axis=-1)
-    i_obs_normal = mid / np.where(length > 0, length, 1.0)[..., None]
+    i_obs_normal = separating_direction(to_agent)
     i_obs_offset = np.einsum("aokc,oc->aok", i_obs_normal, centers) + rho[None, :, None] + r_c
     interval = (i_normal, i_anchor, i_gap, i_obs_normal, i_obs_offset)
     return Halfspaces(normal, anchor, gap, obstacle_normal, obstacle_offset, r_c, *interval)
+
+
+def separating_direction(ctrl: np.ndarray) -> np.ndarray:
+    """Unit ``n`` maximizing ``min_m n'Q^m`` for the control points ``ctrl (..., 3, 2)`` of relative
+    curves: the direction of the hull's point closest to the origin (the curve's midpoint direction
+    where the origin is inside the hull, i.e. where no direction separates)."""
+    closest = hull_closest_point(ctrl)
+    length = np.linalg.norm(closest, axis=-1, keepdims=True)
+    mid = (ctrl[..., 0, :] + 2 * ctrl[..., 1, :] + ctrl[..., 2, :]) / 4
+    mid_length = np.linalg.norm(mid, axis=-1, keepdims=True)
+    fallback = mid / np.where(mid_length > 0, mid_length, 1.0)
+    return np.where(length > 0, closest / np.where(length > 0, length, 1.0), fallback)
 
 
 def nominal_margins(halfspaces: Halfspaces, states: np.ndarray, dt: float) -> tuple[float, float]:

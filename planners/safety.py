@@ -85,12 +85,27 @@ def _cross(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return x[..., 0] * y[..., 1] - x[..., 1] * y[..., 0]
 
 
-def _segment_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distance from the origin to the segment ``[a, b]`` (batched ``(..., 2)``)."""
+def _segment_closest(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The point of the segment ``[a, b]`` closest to the origin (batched ``(..., 2)``)."""
     d = b - a
     dd = _dot(d, d)
     t = np.clip(np.where(dd > 0, -_dot(a, d) / np.where(dd > 0, dd, 1.0), 0.0), 0.0, 1.0)
-    return np.linalg.norm(a + t[..., None] * d, axis=-1)
+    return a + t[..., None] * d
+
+
+def hull_closest_point(ctrl: np.ndarray) -> np.ndarray:
+    """The point of the triangle ``hull(Q0, Q1, Q2)`` closest to the origin, ``ctrl (..., 3, 2)``
+    (zero when the origin is inside). Its direction ``n`` maximizes ``min_m n'Q^m`` over unit
+    vectors, and that maximum is :func:`hull_distance`: the best single separating direction."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        q0, q1, q2 = ctrl[..., 0, :], ctrl[..., 1, :], ctrl[..., 2, :]
+        edges = np.stack([_segment_closest(q0, q1), _segment_closest(q1, q2), _segment_closest(q2, q0)], axis=-2)
+        norms = np.linalg.norm(edges, axis=-1)
+        best = np.take_along_axis(edges, np.argmin(norms, axis=-1)[..., None, None], axis=-2)[..., 0, :]
+        c0, c1, c2 = _cross(q1 - q0, -q0), _cross(q2 - q1, -q1), _cross(q0 - q2, -q2)
+        same_side = ((c0 >= 0) & (c1 >= 0) & (c2 >= 0)) | ((c0 <= 0) & (c1 <= 0) & (c2 <= 0))
+        inside = same_side & (_cross(q1 - q0, q2 - q0) != 0)
+        return np.where(inside[..., None], 0.0, best)
 
 
 def hull_distance(ctrl: np.ndarray) -> np.ndarray:
@@ -100,16 +115,7 @@ def hull_distance(ctrl: np.ndarray) -> np.ndarray:
     Degenerate (collinear) triangles are the union of their edges.
     """
     with np.errstate(over="ignore", invalid="ignore"):
-        return _hull_distance(ctrl)
-
-
-def _hull_distance(ctrl: np.ndarray) -> np.ndarray:
-    q0, q1, q2 = ctrl[..., 0, :], ctrl[..., 1, :], ctrl[..., 2, :]
-    edges = np.minimum(np.minimum(_segment_distance(q0, q1), _segment_distance(q1, q2)), _segment_distance(q2, q0))
-    c0, c1, c2 = _cross(q1 - q0, -q0), _cross(q2 - q1, -q1), _cross(q0 - q2, -q2)
-    same_side = ((c0 >= 0) & (c1 >= 0) & (c2 >= 0)) | ((c0 <= 0) & (c1 <= 0) & (c2 <= 0))
-    inside = same_side & (_cross(q1 - q0, q2 - q0) != 0)
-    return np.where(inside, 0.0, edges)
+        return np.linalg.norm(hull_closest_point(ctrl), axis=-1)
 
 
 def bezier_min_norm(ctrl: np.ndarray) -> np.ndarray:

@@ -18,10 +18,10 @@ per call. Same interface as :class:`planners.stage1.CentralNLP`.
 
 With ``shape.inter_sample`` the sampled rows are replaced by inter-sample rows (see
 :mod:`planners.stage1`): each interval's relative Bezier control points must lie beyond
-``2r + delta`` along the direction of the curve's midpoint *at the iterate* (frozen, not
-linearized). Any fixed direction certifies the interval, so this is again an inner
-approximation and the iterates stay feasible; the fixed points satisfy the inter-sample rows but
-need not be KKT points of the NLP's form (which also optimizes the direction).
+``2r + delta`` along one direction, the best separating direction *at the iterate* (fixed per
+QP, not linearized). Any fixed direction certifies the interval, so this is again an inner
+approximation: the iterates stay continuous-time separated and the cost decreases; the fixed
+points need not be KKT points of the NLP's form (whose direction is the curve's midpoint).
 """
 
 from __future__ import annotations
@@ -32,9 +32,11 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from planners.halfspaces import separating_direction
 from planners.layout import TrajectoryLayout
 from planners.problem import Dynamics, Problem
 from planners.results import SolveRecord, Stage1Result, TrajectorySet
+from planners.safety import bezier_control_points
 from planners.stage1 import CentralShape, CentralSymbols, central_start, total_cost
 from planners.symbolic import (
     dynamics_rows,
@@ -98,8 +100,10 @@ class CentralSCP:
         z_lin = ca.SX.sym("z_lin", self.layout.size)  # the linearization point z^l
         H, grad = ca.hessian(f, z)  # f is quadratic: f(z) = z'Hz/2 + q'z + const
         q = ca.substitute(grad - H @ z, z, ca.DM.zeros(z.shape))
+        n_curves = T * (n * (n - 1) // 2 + n * shape.n_obstacles) if shape.inter_sample else 0
+        self._directions_sym = ca.SX.sym("directions", 2, n_curves)
         if shape.inter_sample:
-            jac_rows, lower = self._interval_rows(z, z_lin, centers, clearances, pair_distance)
+            jac_rows, lower = self._interval_rows(z, centers, clearances, pair_distance)
         else:
             distance, required = [], []  # h(z) and the distance d it must keep
             for k in range(1, T + 1):
@@ -117,7 +121,8 @@ class CentralSCP:
             lower = ca.substitute(d - h + jac_rows @ z, z, z_lin)
         A = ca.vertcat(ca.jacobian(dynamics, z), jac_rows)
         A_lin = ca.substitute(A, z, z_lin)
-        self._qp_data = ca.Function("stage1_qp_data", [z_lin, params], [ca.densify(q), A_lin, lower])
+        inputs = [z_lin, params, self._directions_sym]
+        self._qp_data = ca.Function("stage1_qp_data", inputs, [ca.densify(q), A_lin, lower])
         self._hessian = ca.Function("stage1_hessian", [params], [H])
         self._objective = ca.Function("stage1_objective", [z, params], [f])
         sparsity = {"h": H.sparsity(), "a": A.sparsity()}
@@ -126,41 +131,56 @@ class CentralSCP:
         self._fine_qp = ca.conic("stage1_qp_fine", "piqp", sparsity, fine)
         self._n_rows = A.shape[0]
 
-    def _interval_rows(self, z, z_lin, centers, clearances, pair_distance) -> tuple[ca.SX, ca.SX]:
-        """Inter-sample rows with the separating directions frozen at the iterate ``z^l``.
+    def _interval_rows(self, z, centers, clearances, pair_distance) -> tuple[ca.SX, ca.SX]:
+        """Inter-sample rows with the separating directions fixed per iterate (a parameter).
 
         For each relative curve (pair, or agent minus obstacle centre) on interval ``k`` with
-        control points ``Q^m(z)``, ``n^l = w(z^l) / ||w(z^l)||`` (``w`` the curve's midpoint) and
-        the rows ``n^l' Q^m(z) >= distance``: linear in ``z``, and a *restriction* of the NLP's
-        inter-sample rows (any fixed direction certifies the interval), satisfied by ``z^l``
-        itself whenever ``z^l`` satisfies the NLP's rows. So, as with the tangent halfspaces,
-        every iterate is feasible for the original problem and the cost decreases from the
-        first feasible one. Returns the row Jacobian (a function of ``z^l``) and the lower bounds.
+        control points ``Q^m(z)`` and the direction ``n^l`` given for the iterate ``z^l``, the rows
+        ``n^l' Q^m(z) >= distance`` are linear in ``z`` and a *restriction* of continuous-time
+        separation (any fixed direction certifies the interval). ``n^l`` is the best separating
+        direction of ``Q^m(z^l)`` (:func:`planners.halfspaces.separating_direction`, computed in
+        :meth:`_directions`): if ``z^l`` is separated with margin by any direction, it is by
+        ``n^l``, so ``z^l`` is feasible for the next QP, every iterate is continuous-time separated
+        and the cost decreases from the first separated iterate, as with the tangent halfspaces.
+        Returns the row Jacobian (a function of the directions) and the lower bounds.
         """
         n, T, dt = self.shape.n_agents, self.shape.horizon, self.shape.dt
         s_idx = self.layout.state_index
 
-        def points(vector, i, k):
-            x_k = select(vector, s_idx[i, k])
-            return [x_k[:2], x_k[:2] + 0.5 * dt * x_k[2:], select(vector, s_idx[i, k + 1, :2])]
+        def points(i, k):
+            x_k = select(z, s_idx[i, k])
+            return [x_k[:2], x_k[:2] + 0.5 * dt * x_k[2:], select(z, s_idx[i, k + 1, :2])]
 
-        def direction(curve):
-            mid = (curve[0] + 2 * curve[1] + curve[2]) / 4
-            return mid / ca.sqrt(ca.sumsqr(mid) + _DISTANCE_EPS)
-
-        rows = []
+        rows, entries = [], []  # entries: (k, i, j, -1) for a pair, (k, i, -1, o) for an obstacle
         for k in range(T):
-            now = [points(z, i, k) for i in range(n)]
-            lin = [points(z_lin, i, k) for i in range(n)]
+            now = [points(i, k) for i in range(n)]
             for i in range(n):
                 for j in range(i + 1, n):
-                    normal = direction([b - a for a, b in zip(lin[i], lin[j], strict=True)])
+                    normal = self._directions_sym[:, len(entries)]
+                    entries.append((k, i, j, -1))
                     rows += [ca.dot(normal, b - a) - pair_distance for a, b in zip(now[i], now[j], strict=True)]
                 for o in range(self.shape.n_obstacles):
-                    normal = direction([p - centers[:, o] for p in lin[i]])
+                    normal = self._directions_sym[:, len(entries)]
+                    entries.append((k, i, -1, o))
                     rows += [ca.dot(normal, p - centers[:, o]) - clearances[o] for p in now[i]]
-        rows = ca.vertcat(*rows)  # affine in z: J(z^l) z + c(z^l) >= 0
+        self._entries = np.array(entries, dtype=int).reshape(-1, 4)
+        rows = ca.vertcat(*rows)  # affine in z: J(n) z + c(n) >= 0
         return ca.jacobian(rows, z), -ca.substitute(rows, z, ca.DM.zeros(z.shape))
+
+    def _directions(self, problem: Problem, z: np.ndarray) -> np.ndarray:
+        """``(2, n_curves)``: the best separating direction of every relative curve at ``z``."""
+        if not self.shape.inter_sample:
+            return np.zeros((2, 0))
+        states, _ = self.layout.split(z)
+        ctrl = bezier_control_points(states, self.shape.dt)  # (N, T, 3, 2)
+        k, i, j, o = self._entries.T
+        pair = j >= 0
+        relative = np.empty((len(k), 3, 2))
+        relative[pair] = ctrl[j[pair], k[pair]] - ctrl[i[pair], k[pair]]
+        if (~pair).any():
+            centers = np.array([obs.center for obs in problem.obstacles])
+            relative[~pair] = ctrl[i[~pair], k[~pair]] - centers[o[~pair]][:, None, :]
+        return separating_direction(relative).T
 
     def solve(
         self,
@@ -178,7 +198,7 @@ class CentralSCP:
         qp = self._coarse_qp
         positions = self.layout.state_index[..., :2].ravel()
         for iterations in range(1, settings.max_iterations + 1):
-            q, A, lower = self._qp_data(z, params)
+            q, A, lower = self._qp_data(z, params, self._directions(problem, z))
             lower = np.concatenate([np.zeros(self._n_dynamics), np.asarray(lower).ravel()])
             sol = qp(h=hessian, g=q, a=A, lba=lower, uba=upper, lbx=lbz, ubx=ubz, x0=z)
             z_new = np.asarray(sol["x"]).ravel()

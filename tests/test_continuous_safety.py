@@ -27,6 +27,7 @@ from hypothesis import strategies as st
 import planners
 from aam_vcg_env import scenarios
 from aam_vcg_env.tables import outcome_summary
+from planners.halfspaces import separating_direction
 from planners.safety import bezier_control_points, bezier_min_norm, check_safety, continuous_margins, hull_distance
 
 TOL = 1e-6
@@ -86,6 +87,21 @@ def test_exact_minimum_against_dense_sampling(values):
     assert exact <= dense + 1e-12
     assert exact >= dense - speed / (2 * (samples - 1)) - 1e-12
     assert lower <= exact + 1e-12
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(coordinate, min_size=6, max_size=6))
+def test_separating_direction_is_the_best_single_direction(values):
+    """Where the hull misses the origin, ``n = separating_direction(Q)`` attains
+    ``min_m n'Q^m = hull_distance(Q)`` and no other unit direction (360 sampled) does better."""
+    ctrl = np.array(values).reshape(3, 2)
+    normal = separating_direction(ctrl)
+    best = float((ctrl @ normal).min())
+    angles = np.linspace(0, 2 * np.pi, 360, endpoint=False)
+    sampled = float((ctrl @ np.stack([np.cos(angles), np.sin(angles)])).min(axis=0).max())
+    if hull_distance(ctrl) > 1e-9:  # inside the hull no direction separates; any fallback will do
+        assert best >= sampled - 1e-9
+        assert best == pytest.approx(float(hull_distance(ctrl)), abs=1e-9)
 
 
 def test_hull_bound_is_exact_when_the_closest_point_is_a_control_point():
