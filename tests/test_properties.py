@@ -29,25 +29,37 @@ import os
 import numpy as np
 import pytest
 from conftest import quadratic_cost
-from hypothesis import HealthCheck, event, example, given, settings
+from hypothesis import HealthCheck, example, given, settings
+from hypothesis import event as hypothesis_event
 from hypothesis import strategies as st
+from hypothesis.errors import InvalidArgument
 
 import planners
 from aam_vcg_env.scenarios import NOMINAL_Q, NOMINAL_R
 
 TOL = 1e-6
 _COMMON = {"deadline": None, "suppress_health_check": [HealthCheck.too_slow, HealthCheck.data_too_large]}
-settings.register_profile("ci", max_examples=14, derandomize=True, **_COMMON)
-settings.register_profile("nightly", max_examples=300, **_COMMON)
+# per agent-count band (the main property runs once for 2-3 and once for 4-5 agents, so the two
+# bands run in parallel under xdist)
+settings.register_profile("ci", max_examples=7, derandomize=True, **_COMMON)
+settings.register_profile("nightly", max_examples=150, **_COMMON)
 PROFILE = os.environ.get("HYPOTHESIS_PROFILE", "ci")
 if PROFILE not in ("ci", "nightly"):
     raise ValueError(f"HYPOTHESIS_PROFILE: expected 'ci' or 'nightly', got {PROFILE!r}")
 #: the inter-sample property solves bigger NLPs: a third as many examples
 SETTINGS = settings(settings.get_profile(PROFILE))
-INTER_SAMPLE_SETTINGS = settings(SETTINGS, max_examples=max(5, SETTINGS.max_examples // 3))
+INTER_SAMPLE_SETTINGS = settings(SETTINGS, max_examples=max(5, (2 * SETTINGS.max_examples) // 3))
 
 DT, V_MAX, U_MAX, RADIUS = 0.1, 10.5, 22.5, 0.3
 HORIZONS = (40, 60)  # few distinct horizons: built solvers (one per shape) are reused across draws
+
+
+def event(label: str) -> None:
+    """``hypothesis.event`` (the statistics of ``--hypothesis-show-statistics``), a no-op outside @given."""
+    try:
+        hypothesis_event(label)
+    except InvalidArgument:
+        pass
 
 
 # -- the scenario space ------------------------------------------------------------------------------------
@@ -187,11 +199,20 @@ def check_outcome(problem: planners.Problem, outcome: planners.Outcome) -> None:
 
 
 # -- the properties -------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("agents", [(2, 3), (4, 5)], ids=["2-3 agents", "4-5 agents"])
 @SETTINGS
-@given(scenario_draws())
-@example(VALID)
-@example(OVERLAPPING)
-def test_every_draw_is_refused_or_has_a_checked_status(data):
+@given(data=st.data())
+def test_every_draw_is_refused_or_has_a_checked_status(agents, data):
+    check_draw(data.draw(scenario_draws(*agents), label="scenario"))
+
+
+@pytest.mark.parametrize("draw", [VALID, OVERLAPPING], ids=["valid", "refused"])
+def test_fixed_draws(draw):
+    """The two hand-made draws (one solves, one is refused), so neither branch goes unexercised."""
+    check_draw(draw)
+
+
+def check_draw(data: dict) -> None:
     try:
         problem = build(data)
     except planners.ValidationError as exc:
