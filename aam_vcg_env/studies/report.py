@@ -62,6 +62,11 @@ def _counts(manifest: dict[str, Any]) -> str:
         f"{tasks.get('from_store', '?')} from the store); backend `{settings.get('backend', '?')}`, "
         f"workers `{settings.get('workers') or 'all cores'}`; last run {manifest.get('wall_s', '?')} s, "
         f"finished {manifest.get('finished_at', '?')}, commit `{manifest.get('git_commit') or '?'}`"
+        + (
+            ""
+            if manifest.get("git_commit") or not manifest.get("code_path")
+            else f" (code from `{manifest['code_path']}`)"
+        )
         + (" (with local changes)" if manifest.get("git_dirty") else "")
     )
 
