@@ -44,14 +44,18 @@ from planners.symbolic import (
 )
 
 
-def _piqp_options(eps: float, inter_sample: bool = False) -> dict:
-    piqp = {"verbose": False, "eps_abs": eps, "eps_rel": eps / 10, "max_iter": 500}
-    if inter_sample:
-        # the inter-sample rows of consecutive intervals are nearly parallel (a slow agent's three
-        # control points almost coincide): with PIQP's default regularization floor (1e-10) its
-        # KKT factorization stalls to the iteration limit on the nominal and Monte Carlo cases;
-        # 1e-8 solves them in a few dozen iterations (measured on paper-nominal, montecarlo 0-2)
-        piqp["reg_lower_limit"] = 1e-8
+def qp_status(qp: ca.Function) -> str:
+    """PIQP's return status of the last call of ``qp``."""
+    return str(qp.stats().get("return_status", "unknown"))
+
+
+def _piqp_options(eps: float) -> dict:
+    # regularization floor 1e-8 instead of PIQP's 1e-10: the separation rows of consecutive steps
+    # are nearly parallel and a x100 report scales the Hessian unevenly, and with the default floor
+    # the KKT factorization stalls to the iteration limit (measured: paper-scaling N = 4 truthful
+    # and N = 5 with the nominal misreport fail at the first QP or hit the SCP limit; with 1e-8
+    # they converge, and the Monte Carlo cases need fewer PIQP iterations; 1e-7 fails more often)
+    piqp = {"verbose": False, "eps_abs": eps, "eps_rel": eps / 10, "max_iter": 500, "reg_lower_limit": 1e-8}
     return {"error_on_fail": False, "print_time": False, "piqp": piqp}
 
 
@@ -66,6 +70,13 @@ class SCPSettings:
 
     Early QPs are solved to ``coarse_eps`` until the cost changes by less than ``switch_rtol``;
     the rest (and the returned solution) to ``fine_eps``.
+
+    A fine QP that fails is retried coarse (the step counts, but convergence is only declared on
+    a fine step). A QP that fails at an iterate violating a separation row (an infeasible guess)
+    is retried *elastic*: each separation row gets a slack ``s >= 0`` priced ``elastic_penalty``
+    per metre in the normalized cost (``c J(z) + rho 1's``), so it is always feasible; ``rho``
+    grows by ``elastic_growth`` after each elastic QP that still needs slack. A step whose slack
+    is zero lands on a feasible iterate (the tangent rows are an inner approximation).
     """
 
     max_iterations: int = 40
@@ -74,6 +85,9 @@ class SCPSettings:
     coarse_eps: float = 1e-5
     fine_eps: float = 1e-9
     switch_rtol: float = 1e-4
+    elastic_penalty: float = 1e2
+    elastic_growth: float = 10.0
+    feasibility_tol: float = 1e-4  # m: well inside the margin delta, above the coarse QP residuals
 
 
 class CentralSCP:
@@ -126,10 +140,19 @@ class CentralSCP:
         self._hessian = ca.Function("stage1_hessian", [params], [H])
         self._objective = ca.Function("stage1_objective", [z, params], [f])
         sparsity = {"h": H.sparsity(), "a": A.sparsity()}
-        coarse, fine = (_piqp_options(eps, shape.inter_sample) for eps in (settings.coarse_eps, settings.fine_eps))
+        coarse, fine = (_piqp_options(eps) for eps in (settings.coarse_eps, settings.fine_eps))
         self._coarse_qp = ca.conic("stage1_qp_coarse", "piqp", sparsity, coarse)
         self._fine_qp = ca.conic("stage1_qp_fine", "piqp", sparsity, fine)
         self._n_rows = A.shape[0]
+        # the elastic QP over [z; s]: A_el = [[A_dyn, 0], [A_sep, I]], H_el = blkdiag(H, 0)
+        n_sep = self._n_rows - self._n_dynamics
+        self._slack_columns = ca.vertcat(ca.DM(self._n_dynamics, n_sep), ca.DM.eye(n_sep))
+        self._slack_hessian = ca.DM(n_sep, n_sep)
+        elastic = {
+            "h": ca.diagcat(H, self._slack_hessian).sparsity(),
+            "a": ca.horzcat(A, self._slack_columns).sparsity(),
+        }
+        self._elastic_qp = ca.conic("stage1_qp_elastic", "piqp", elastic, coarse)
 
     def _interval_rows(self, z, centers, clearances, pair_distance) -> tuple[ca.SX, ca.SX]:
         """Inter-sample rows with the separating directions fixed per iterate (a parameter).
@@ -182,6 +205,26 @@ class CentralSCP:
             relative[~pair] = ctrl[i[~pair], k[~pair]] - centers[o[~pair]][:, None, :]
         return separating_direction(relative).T
 
+    def _elastic_step(self, z, hessian, q, A, lower, upper, lbz, ubz, violation, penalty):
+        """One elastic QP ``min c J(z) + rho 1's  s.t.  A_dyn z = 0, A_sep z + s >= lower, s >= 0``.
+
+        Returns the new ``z``, the largest slack it still needs and a failure message (or "")."""
+        n_sep = len(violation)
+        sol = self._elastic_qp(
+            h=ca.diagcat(hessian, self._slack_hessian),
+            g=np.concatenate([np.asarray(q).ravel(), np.full(n_sep, penalty)]),
+            a=ca.horzcat(A, self._slack_columns),
+            lba=lower,
+            uba=upper,
+            lbx=np.concatenate([lbz, np.zeros(n_sep)]),
+            ubx=np.concatenate([ubz, np.full(n_sep, np.inf)]),
+            x0=np.concatenate([z, violation]),
+        )
+        x = np.asarray(sol["x"]).ravel()
+        if not self._elastic_qp.stats().get("success", False) or not np.all(np.isfinite(x)):
+            return z, np.inf, self._elastic_qp.stats().get("return_status", "unknown")
+        return x[: len(z)], float(x[len(z) :].max(initial=0.0)), ""
+
     def solve(
         self,
         problem: Problem,
@@ -197,13 +240,35 @@ class CentralSCP:
         objective, status, success, iterations = np.inf, "max_iterations", False, 0
         qp = self._coarse_qp
         positions = self.layout.state_index[..., :2].ravel()
+        penalty, coarse_steps, elastic_steps = settings.elastic_penalty, 0, 0
         for iterations in range(1, settings.max_iterations + 1):
             q, A, lower = self._qp_data(z, params, self._directions(problem, z))
             lower = np.concatenate([np.zeros(self._n_dynamics), np.asarray(lower).ravel()])
             sol = qp(h=hessian, g=q, a=A, lba=lower, uba=upper, lbx=lbz, ubx=ubz, x0=z)
-            z_new = np.asarray(sol["x"]).ravel()
-            if not qp.stats().get("success", False) or not np.all(np.isfinite(z_new)):
-                status = f"qp_failed ({qp.stats().get('return_status', 'unknown')}) at iteration {iterations}"
+            z_new, retried = np.asarray(sol["x"]).ravel(), False
+            failure = "" if qp.stats().get("success", False) and np.all(np.isfinite(z_new)) else qp_status(qp)
+            if failure and qp is self._fine_qp:  # a fine QP that stalls: take this step coarse
+                sol = self._coarse_qp(h=hessian, g=q, a=A, lba=lower, uba=upper, lbx=lbz, ubx=ubz, x0=z)
+                z_new = np.asarray(sol["x"]).ravel()
+                ok = self._coarse_qp.stats().get("success", False) and np.all(np.isfinite(z_new))
+                failure = "" if ok else f"{failure}; coarse retry {qp_status(self._coarse_qp)}"
+                coarse_steps, retried = coarse_steps + 1, True
+            # rows linearized at z evaluate exactly at z: A z - lower = h(z) - d on the separation rows
+            violation = np.maximum(lower - np.asarray(A @ ca.DM(z)).ravel(), 0.0)[self._n_dynamics :]
+            if failure and violation.max(initial=0.0) > settings.feasibility_tol:  # infeasible iterate
+                z_new, slack, elastic_failure = self._elastic_step(
+                    z, hessian, q, A, lower, upper, lbz, ubz, violation, penalty
+                )
+                if elastic_failure:
+                    status = f"qp_failed ({failure}; elastic {elastic_failure}) at iteration {iterations}"
+                    break
+                elastic_steps += 1
+                if slack > settings.feasibility_tol:
+                    penalty *= settings.elastic_growth
+                z, objective = z_new, float(self._objective(z_new, params))
+                continue
+            if failure:
+                status = f"qp_failed ({failure}) at iteration {iterations}"
                 break
             new_objective = float(self._objective(z_new, params))
             change = abs(objective - new_objective) / max(1.0, abs(new_objective))
@@ -213,8 +278,10 @@ class CentralSCP:
                 if change <= settings.switch_rtol:
                     qp = self._fine_qp
                 continue
-            if change <= settings.rtol and step <= settings.step_tol:
-                status, success = "converged", True
+            if change <= settings.rtol and step <= settings.step_tol and not retried:
+                notes = [f"{elastic_steps} elastic QPs"] * bool(elastic_steps)
+                notes += [f"{coarse_steps} fine QPs retried coarse"] * bool(coarse_steps)
+                status, success = "converged" + (f" ({', '.join(notes)})" if notes else ""), True
                 break
         seconds = time.perf_counter() - started
         states, controls = self.layout.split(z)

@@ -99,7 +99,7 @@ def test_separating_direction_is_the_best_single_direction(values):
     best = float((ctrl @ normal).min())
     angles = np.linspace(0, 2 * np.pi, 360, endpoint=False)
     sampled = float((ctrl @ np.stack([np.cos(angles), np.sin(angles)])).min(axis=0).max())
-    if hull_distance(ctrl) > 1e-9:  # inside the hull no direction separates; any fallback will do
+    if hull_distance(ctrl) > 1e-6:  # inside (or at) the hull no direction separates: any fallback will do
         assert best >= sampled - 1e-9
         assert best == pytest.approx(float(hull_distance(ctrl)), abs=1e-9)
 

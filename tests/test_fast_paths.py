@@ -9,7 +9,9 @@ import pytest
 import planners
 from aam_vcg_env import scenarios
 from planners.allocation import solve_stage1
+from planners.initial_guess import initial_guess
 from planners.problem import as_report_multipliers, reported_weights
+from planners.results import TrajectorySet
 from planners.safety import check_safety, pairwise_min_distance
 from planners.stage1_opti import solve_stage1_opti
 
@@ -44,6 +46,7 @@ def test_opti_baseline_solves_and_is_feasible(compact3, baseline):
 
 LOCAL_OPTIMUM = pytest.mark.xfail(
     strict=True,
+    raises=AssertionError,
     reason="known limitation: from the documented staggered guess IPOPT ends in a local optimum 0.74 % "
     "above the Opti cold start on compact-3 (SCP from the same guess finds the better one)",
 )
@@ -85,3 +88,37 @@ def test_workers_give_identical_numbers():
 def test_workers_validated():
     with pytest.raises(planners.ValidationError, match="workers"):
         planners.run(scenarios.get("compact", n_agents=2), [1, 1], "P4", workers=0)
+
+
+def test_scp_recovers_from_a_guess_whose_tangent_qp_is_infeasible():
+    """Two agents guessed on top of each other: at coincident points the tangent row has no
+    normal (``0 >= 2r + delta``), so the plain QP is infeasible; the elastic QP takes the step and
+    the solve still converges to a safe plan, saying so in its status."""
+    problem = scenarios.get("compact", n_agents=2)
+    weights = [reported_weights(a, (1.0, 1.0)) for a in problem.agents]
+    states, controls = initial_guess(problem)
+    states, controls = states.copy(), controls.copy()
+    states[1, 1:-1], controls[1] = states[0, 1:-1], controls[0]
+    result = solve_stage1(problem, weights, planners.SolverCache(), TrajectorySet(states, controls), "scp")
+    assert result.record.success, result.record
+    assert result.record.return_status.startswith("converged (") and "elastic" in result.record.return_status
+    stage1_feasible(problem, result)
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    raises=AssertionError,
+    reason="known limitation: on paper-scaling N = 5 with the nominal x100 misreport SCP keeps the "
+    "staggered guess's queue and converges 10 % above IPOPT from the same guess (a fixed point: 60 more "
+    "QPs gain nothing; IPOPT started there reaches 0.8 % below IPOPT's own result)",
+)
+def test_scp_not_above_ipopt_on_scaling_five_with_the_misreport():
+    problem = scenarios.get("paper-scaling", n_agents=5)
+    lam = as_report_multipliers(scenarios.nominal_multipliers(5), 5)
+    weights = [reported_weights(a, lam[i]) for i, a in enumerate(problem.agents)]
+    cache = planners.SolverCache()
+    scp = solve_stage1(problem, weights, cache, solver="scp")
+    ipopt = solve_stage1(problem, weights, cache, solver="ipopt")
+    assert scp.record.success and ipopt.record.success
+    assert scp.objective <= ipopt.objective * (1 + 1e-3), (scp.objective, ipopt.objective)
