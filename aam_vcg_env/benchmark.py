@@ -17,6 +17,8 @@ misreports x100 as in the paper's nominal case, and:
 from __future__ import annotations
 
 import datetime as dt
+import json
+import math
 import os
 import platform
 import statistics
@@ -143,3 +145,18 @@ def run_benchmark(
         "options": dict(options or {}),
         "paper_table_I": {str(n): {"central_s": c, "agent_s": a} for n, (c, a) in PAPER_TABLE_I.items()},
     }
+
+
+def report_json(report: dict) -> str:
+    """``report`` as strict JSON: non-finite numbers (a skipped baseline's ``nan``) become ``null``."""
+
+    def finite(value):
+        if isinstance(value, float) and not math.isfinite(value):
+            return None
+        if isinstance(value, dict):
+            return {key: finite(item) for key, item in value.items()}
+        if isinstance(value, list | tuple):
+            return [finite(item) for item in value]
+        return value
+
+    return json.dumps(finite(report), indent=2, allow_nan=False) + "\n"

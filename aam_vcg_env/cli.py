@@ -89,9 +89,7 @@ def parse_int_list(text: str, field: str) -> list[int]:
 
 
 def _bench(args: argparse.Namespace) -> int:
-    import json
-
-    from aam_vcg_env.benchmark import run_benchmark
+    from aam_vcg_env.benchmark import report_json, run_benchmark
     from aam_vcg_env.tables import bench_table
 
     agents = parse_int_list(args.agents, "agents")
@@ -107,7 +105,7 @@ def _bench(args: argparse.Namespace) -> int:
     print(bench_table(report))
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(report, indent=2))
+        Path(args.json).write_text(report_json(report))
         print(f"benchmark JSON: {args.json}")
     return 0
 

@@ -1,0 +1,59 @@
+"""``aam-vcg bench``: the table, the JSON the issue pins (keys, strictness) and the quality columns.
+
+Timings are never asserted (they live in ``benchmarks/results``); only that they were measured."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from aam_vcg_env import cli
+from aam_vcg_env.benchmark import PAPER_TABLE_I, report_json, run_benchmark
+
+ROW_KEYS = {"n_agents", "mechanism_s", "stage1_s", "agent_qp_s", "baseline_stage1_s", "central_calls"}
+
+
+@pytest.fixture(scope="module")
+def two_agent_report():
+    return run_benchmark([2], repeats=1, baseline=True)
+
+
+def test_report_rows_carry_the_pinned_keys(two_agent_report):
+    (row,) = two_agent_report["rows"]
+    assert ROW_KEYS <= set(row)
+    assert row["n_agents"] == 2 and row["status"] == "ok"
+    assert row["central_calls"] == 2**2 + 2 * 2 + 2  # N^2 + 2N + 2 central calls of P4
+    for key in ("mechanism_s", "stage1_s", "agent_qp_s", "baseline_stage1_s"):
+        assert math.isfinite(row[key]) and row[key] > 0, key
+    # the quality guard beside the timing: the fast Stage 1 within 0.1 % of the Opti baseline or better
+    assert row["stage1_objective_gap"] <= 1e-3
+    assert {"machine", "date", "repetitions"} <= set(two_agent_report)
+    assert two_agent_report["repetitions"] == 1
+    assert two_agent_report["paper_table_I"]["3"]["central_s"] == PAPER_TABLE_I[3][0]
+
+
+def test_cli_bench_writes_strict_json_and_prints_the_table(tmp_path, capsys):
+    path = tmp_path / "bench.json"
+    assert cli.main(["bench", "--agents", "2", "--repeats", "1", "--no-baseline", "--json", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "P4 mechanism with transfers" in out and "paper central" in out
+    text = path.read_text()
+    assert "NaN" not in text
+    report = json.loads(text)
+    (row,) = report["rows"]
+    assert row["baseline_stage1_s"] is None and row["baseline_ratio"] is None  # skipped, not NaN
+    assert report["options"] == {"stage1_solver": "scp", "workers": 1}
+
+
+def test_report_json_nulls_non_finite_numbers():
+    assert json.loads(report_json({"rows": [{"a": float("nan"), "b": [1.0, float("inf")]}]})) == {
+        "rows": [{"a": None, "b": [1.0, None]}]
+    }
+
+
+@pytest.mark.parametrize(("argv", "field"), [(["--agents", "1"], "agents"), (["--repeats", "0"], "repeats")])
+def test_cli_bench_rejects_bad_sizes(argv, field, capsys):
+    assert cli.main(["bench", *argv]) == 2
+    assert field in capsys.readouterr().err
