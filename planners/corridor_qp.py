@@ -40,6 +40,7 @@ from planners.layout import TrajectoryLayout
 from planners.problem import AgentSpec, Dynamics
 from planners.results import AgentPlan, SolveRecord
 from planners.symbolic import (
+    bezier_points,
     dynamics_rows,
     flatten_weights,
     select,
@@ -183,8 +184,7 @@ class CorridorQP:
                 col = o * (T + 1) + k
                 obstacle_rows.append(ca.dot(obs_normal[:, col], p_k) - obs_offset[col])
         for k in range(n_i):  # parameters are ordered [other b][interval k][control point m]
-            x_k = select(z, s_idx[k])
-            points = [x_k[:2], x_k[:2] + 0.5 * shape.dt * x_k[2:], select(z, s_idx[k + 1, :2])]
+            points = bezier_points(z, s_idx, k, shape.dt)
             for b in range(n_b):
                 col = b * T + k
                 mu = z[int(mu_idx[k, b])]

@@ -32,6 +32,7 @@ from planners.layout import TrajectoryLayout
 from planners.problem import Dynamics, Problem
 from planners.results import SolveRecord, TrajectorySet
 from planners.symbolic import (
+    bezier_points,
     dynamics_rows,
     flatten_weights,
     select,
@@ -132,10 +133,7 @@ class JointCorridorQP:
                     lo.append(0.0)
                     hi.append(np.inf)
         for k in range(n_i):  # parameters are ordered [pair q][interval k][control point m]
-            points = []
-            for i in range(n):
-                x_k = select(z, s_idx[i, k])
-                points.append([x_k[:2], x_k[:2] + 0.5 * shape.dt * x_k[2:], select(z, s_idx[i, k + 1, :2])])
+            points = [bezier_points(z, s_idx[i], k, shape.dt) for i in range(n)]
             for q, (i, j) in enumerate(self.pairs):
                 col = q * T + k
                 mu = z[int(mu_idx[k, q])]

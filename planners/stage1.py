@@ -36,6 +36,7 @@ from planners.layout import TrajectoryLayout
 from planners.problem import Dynamics, Problem
 from planners.results import SolveRecord, Stage1Result, TrajectorySet
 from planners.symbolic import (
+    bezier_points,
     dynamics_rows,
     flatten_weights,
     select,
@@ -76,12 +77,6 @@ class CentralShape:
 
 #: keeps the norm in the inter-sample rows differentiable at zero (the rows keep it >= 2r)
 _NORM_EPS = 1e-12
-
-
-def _bezier_points(z: ca.SX, state_index: np.ndarray, k: int, dt: float) -> list[ca.SX]:
-    """The control points ``p_k, p_k + dt/2 v_k, p_{k+1}`` of interval ``k`` of one agent."""
-    x_k = select(z, state_index[k])
-    return [x_k[:2], x_k[:2] + 0.5 * dt * x_k[2:], select(z, state_index[k + 1, :2])]
 
 
 def _halfspace_rows(points: list[ca.SX], distance) -> list[ca.SX]:
@@ -174,7 +169,7 @@ class CentralNLP:
             lbg.append(np.zeros(rows.shape[0]))
         if shape.inter_sample:
             for k in range(T):
-                points = [_bezier_points(z, s_idx[i], k, shape.dt) for i in range(n)]
+                points = [bezier_points(z, s_idx[i], k, shape.dt) for i in range(n)]
                 for i in range(n):
                     for j in range(i + 1, n):
                         relative = [pj - pi for pi, pj in zip(points[i], points[j], strict=True)]

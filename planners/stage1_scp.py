@@ -39,6 +39,7 @@ from planners.results import SolveRecord, Stage1Result, TrajectorySet
 from planners.safety import bezier_control_points
 from planners.stage1 import CentralShape, CentralSymbols, central_start, total_cost
 from planners.symbolic import (
+    bezier_points,
     dynamics_rows,
     select,
 )
@@ -170,13 +171,9 @@ class CentralSCP:
         n, T, dt = self.shape.n_agents, self.shape.horizon, self.shape.dt
         s_idx = self.layout.state_index
 
-        def points(i, k):
-            x_k = select(z, s_idx[i, k])
-            return [x_k[:2], x_k[:2] + 0.5 * dt * x_k[2:], select(z, s_idx[i, k + 1, :2])]
-
         rows, entries = [], []  # entries: (k, i, j, -1) for a pair, (k, i, -1, o) for an obstacle
         for k in range(T):
-            now = [points(i, k) for i in range(n)]
+            now = [bezier_points(z, s_idx[i], k, dt) for i in range(n)]
             for i in range(n):
                 for j in range(i + 1, n):
                     normal = self._directions_sym[:, len(entries)]
