@@ -35,7 +35,7 @@ curve with control points ``s^m + mu g^m``, both agents' curves stay ``r_c`` on 
 it, and ``n'(p_b(t) - p_a(t)) >= 2 r_c`` for every ``t`` of the interval. Obstacles: the plane
 normal to the best separating direction of ``Pbar_a^m - c_o``, for all three control points.
 Stage 1's inter-sample rows certify each interval with *some* direction (the NLP: the relative
-curve's midpoint; SCP: the midpoint at the previous iterate), so the best direction keeps
+curve's midpoint; SCP: the best direction at the previous iterate), so the best direction keeps
 ``g^m >= 2r + delta`` too, and
 the mixing bounds ``[r_c/d_eff, 1 - r_c/d_eff]`` with ``d_eff = min(d_k, g^0, g^1, g^2)`` keep
 the nominal trajectory feasible for every reconciled split, as without the option.
@@ -52,7 +52,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planners.problem import Problem
-from planners.safety import bezier_control_points, hull_closest_point
+from planners.safety import bezier_control_points, separating_direction
 
 
 def corridor_radius(problem: Problem) -> float:
@@ -152,18 +152,6 @@ def build_halfspaces(problem: Problem, positions: np.ndarray, states: np.ndarray
     i_obs_offset = np.einsum("aokc,oc->aok", i_obs_normal, centers) + rho[None, :, None] + r_c
     interval = (i_normal, i_anchor, i_gap, i_obs_normal, i_obs_offset)
     return Halfspaces(normal, anchor, gap, obstacle_normal, obstacle_offset, r_c, *interval)
-
-
-def separating_direction(ctrl: np.ndarray) -> np.ndarray:
-    """Unit ``n`` maximizing ``min_m n'Q^m`` for the control points ``ctrl (..., 3, 2)`` of relative
-    curves: the direction of the hull's point closest to the origin (the curve's midpoint direction
-    where the origin is inside the hull, i.e. where no direction separates)."""
-    closest = hull_closest_point(ctrl)
-    length = np.linalg.norm(closest, axis=-1, keepdims=True)
-    mid = (ctrl[..., 0, :] + 2 * ctrl[..., 1, :] + ctrl[..., 2, :]) / 4
-    mid_length = np.linalg.norm(mid, axis=-1, keepdims=True)
-    fallback = mid / np.where(mid_length > 0, mid_length, 1.0)
-    return np.where(length > 0, closest / np.where(length > 0, length, 1.0), fallback)
 
 
 def nominal_margins(halfspaces: Halfspaces, states: np.ndarray, dt: float) -> tuple[float, float]:

@@ -108,6 +108,18 @@ def hull_closest_point(ctrl: np.ndarray) -> np.ndarray:
         return np.where(inside[..., None], 0.0, best)
 
 
+def separating_direction(ctrl: np.ndarray) -> np.ndarray:
+    """Unit ``n`` maximizing ``min_m n'Q^m`` for the control points ``ctrl (..., 3, 2)`` of relative
+    curves: the direction of the hull's point closest to the origin (the curve's midpoint direction
+    where the origin is inside the hull, i.e. where no direction separates)."""
+    closest = hull_closest_point(ctrl)
+    length = np.linalg.norm(closest, axis=-1, keepdims=True)
+    mid = (ctrl[..., 0, :] + 2 * ctrl[..., 1, :] + ctrl[..., 2, :]) / 4
+    mid_length = np.linalg.norm(mid, axis=-1, keepdims=True)
+    fallback = mid / np.where(mid_length > 0, mid_length, 1.0)
+    return np.where(length > 0, closest / np.where(length > 0, length, 1.0), fallback)
+
+
 def hull_distance(ctrl: np.ndarray) -> np.ndarray:
     """Distance from the origin to the triangle ``hull(Q0, Q1, Q2)``, ``ctrl (..., 3, 2)``.
 

@@ -32,11 +32,10 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from planners.halfspaces import separating_direction
 from planners.layout import TrajectoryLayout
 from planners.problem import Dynamics, Problem
 from planners.results import SolveRecord, Stage1Result, TrajectorySet
-from planners.safety import bezier_control_points
+from planners.safety import bezier_control_points, separating_direction
 from planners.stage1 import CentralShape, CentralSymbols, central_start, total_cost
 from planners.symbolic import (
     bezier_points,
@@ -48,6 +47,11 @@ from planners.symbolic import (
 def qp_status(qp: ca.Function) -> str:
     """PIQP's return status of the last call of ``qp``."""
     return str(qp.stats().get("return_status", "unknown"))
+
+
+def qp_failure(qp: ca.Function, x: np.ndarray) -> str:
+    """Why the last call of ``qp`` (returning ``x``) is unusable, or "" when it solved."""
+    return "" if qp.stats().get("success", False) and np.all(np.isfinite(x)) else qp_status(qp)
 
 
 def _piqp_options(eps: float) -> dict:
@@ -162,7 +166,7 @@ class CentralSCP:
         control points ``Q^m(z)`` and the direction ``n^l`` given for the iterate ``z^l``, the rows
         ``n^l' Q^m(z) >= distance`` are linear in ``z`` and a *restriction* of continuous-time
         separation (any fixed direction certifies the interval). ``n^l`` is the best separating
-        direction of ``Q^m(z^l)`` (:func:`planners.halfspaces.separating_direction`, computed in
+        direction of ``Q^m(z^l)`` (:func:`planners.safety.separating_direction`, computed in
         :meth:`_directions`): if ``z^l`` is separated with margin by any direction, it is by
         ``n^l``, so ``z^l`` is feasible for the next QP, every iterate is continuous-time separated
         and the cost decreases from the first separated iterate, as with the tangent halfspaces.
@@ -218,8 +222,8 @@ class CentralSCP:
             x0=np.concatenate([z, violation]),
         )
         x = np.asarray(sol["x"]).ravel()
-        if not self._elastic_qp.stats().get("success", False) or not np.all(np.isfinite(x)):
-            return z, np.inf, self._elastic_qp.stats().get("return_status", "unknown")
+        if failure := qp_failure(self._elastic_qp, x):
+            return z, np.inf, failure
         return x[: len(z)], float(x[len(z) :].max(initial=0.0)), ""
 
     def solve(
@@ -243,16 +247,19 @@ class CentralSCP:
             lower = np.concatenate([np.zeros(self._n_dynamics), np.asarray(lower).ravel()])
             sol = qp(h=hessian, g=q, a=A, lba=lower, uba=upper, lbx=lbz, ubx=ubz, x0=z)
             z_new, retried = np.asarray(sol["x"]).ravel(), False
-            failure = "" if qp.stats().get("success", False) and np.all(np.isfinite(z_new)) else qp_status(qp)
+            failure = qp_failure(qp, z_new)
             if failure and qp is self._fine_qp:  # a fine QP that stalls: take this step coarse
                 sol = self._coarse_qp(h=hessian, g=q, a=A, lba=lower, uba=upper, lbx=lbz, ubx=ubz, x0=z)
                 z_new = np.asarray(sol["x"]).ravel()
-                ok = self._coarse_qp.stats().get("success", False) and np.all(np.isfinite(z_new))
-                failure = "" if ok else f"{failure}; coarse retry {qp_status(self._coarse_qp)}"
+                coarse_failure = qp_failure(self._coarse_qp, z_new)
+                failure = f"{failure}; coarse retry {coarse_failure}" if coarse_failure else ""
                 coarse_steps, retried = coarse_steps + 1, True
-            # rows linearized at z evaluate exactly at z: A z - lower = h(z) - d on the separation rows
-            violation = np.maximum(lower - np.asarray(A @ ca.DM(z)).ravel(), 0.0)[self._n_dynamics :]
-            if failure and violation.max(initial=0.0) > settings.feasibility_tol:  # infeasible iterate
+            if failure:
+                # rows linearized at z evaluate exactly at z: A z - lower = h(z) - d on the separation rows
+                violation = np.maximum(lower - np.asarray(A @ ca.DM(z)).ravel(), 0.0)[self._n_dynamics :]
+                if violation.max(initial=0.0) <= settings.feasibility_tol:  # a feasible iterate: give up
+                    status = f"qp_failed ({failure}) at iteration {iterations}"
+                    break
                 z_new, slack, elastic_failure = self._elastic_step(
                     z, hessian, q, A, lower, upper, lbz, ubz, violation, penalty
                 )
@@ -264,9 +271,6 @@ class CentralSCP:
                     penalty *= settings.elastic_growth
                 z, objective = z_new, float(self._objective(z_new, params))
                 continue
-            if failure:
-                status = f"qp_failed ({failure}) at iteration {iterations}"
-                break
             new_objective = float(self._objective(z_new, params))
             change = abs(objective - new_objective) / max(1.0, abs(new_objective))
             step = float(np.max(np.abs(z_new[positions] - z[positions])))

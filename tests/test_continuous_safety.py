@@ -27,8 +27,14 @@ from hypothesis import strategies as st
 import planners
 from aam_vcg_env import scenarios
 from aam_vcg_env.tables import outcome_summary
-from planners.halfspaces import separating_direction
-from planners.safety import bezier_control_points, bezier_min_norm, check_safety, continuous_margins, hull_distance
+from planners.safety import (
+    bezier_control_points,
+    bezier_min_norm,
+    check_safety,
+    continuous_margins,
+    hull_distance,
+    separating_direction,
+)
 
 TOL = 1e-6
 coordinate = st.floats(-5.0, 5.0, allow_nan=False)
