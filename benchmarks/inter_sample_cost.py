@@ -3,7 +3,7 @@
     python benchmarks/inter_sample_cost.py [--variant P4] [--seeds 0,1,2,3,4]
 
 For ``paper-nominal`` and the Monte Carlo protocol's draws (a sampled scenario and its x100
-misreporter, as ``tests/conftest.py::montecarlo_case``), with the protocol's reports and with
+misreporter, :func:`aam_vcg_env.studies.tasks.montecarlo_case`), with the protocol's reports and with
 everyone truthful, it runs the variant with and without the option and prints the social
 valuation ``V = -sum_i J_i(true)`` of both, the cost ``V(default) - V(option)``, the change of the
 reported social cost, the Stage-1 solver that produced each plan, and the continuous-time margins
@@ -14,20 +14,18 @@ from __future__ import annotations
 
 import argparse
 
-import numpy as np
-
 import planners
 from aam_vcg_env import scenarios
+from aam_vcg_env.studies.tasks import montecarlo_case
 
 
 def cases(seeds: list[int]):
     """``(name, problem, protocol multipliers)``: the nominal case, then one Monte Carlo draw per seed."""
     yield "paper-nominal", scenarios.get("paper-nominal"), scenarios.nominal_multipliers()
     for seed in seeds:
-        rng = np.random.default_rng(seed)
-        problem = scenarios.sample(rng)
+        problem, liar = montecarlo_case(seed)
         lam = [1.0] * problem.n_agents
-        lam[scenarios.sample_misreporter(rng)] = scenarios.NOMINAL_MISREPORT
+        lam[liar] = scenarios.NOMINAL_MISREPORT
         yield f"montecarlo seed {seed}", problem, lam
 
 
