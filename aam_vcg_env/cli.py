@@ -47,6 +47,19 @@ def parse_multipliers(text: str) -> list:
     return values
 
 
+def parse_orders(text: str) -> str | int:
+    """``--stage1-orders``: ``guess``, ``all`` or an integer ``K``."""
+    text = text.strip().lower()
+    if text in ("guess", "all"):
+        return text
+    try:
+        return int(text)
+    except ValueError:
+        raise planners.ValidationError(
+            "stage1_orders", f'expected "guess", "all" or an integer, got {text!r}'
+        ) from None
+
+
 def _run(args: argparse.Namespace) -> int:
     problem = scenarios.get(args.scenario, **({"n_agents": args.agents} if args.agents else {}))
     if args.multipliers is None:
@@ -60,6 +73,7 @@ def _run(args: argparse.Namespace) -> int:
         pivot=args.pivot,
         bounded_mixing=not args.unbounded_mixing,
         qp_backend=args.qp_backend,
+        **({} if args.stage1_orders is None else {"stage1_orders": parse_orders(args.stage1_orders)}),
     )
     print(outcome_table(outcome))
     print(outcome_summary(outcome))
@@ -121,6 +135,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--pivot", default="pipeline", choices=("pipeline", "best"))
     run.add_argument("--unbounded-mixing", action="store_true", help="the paper's mu in [0, 1] (may be infeasible)")
     run.add_argument("--qp-backend", default="piqp", choices=("piqp", "ipopt"))
+    run.add_argument(
+        "--stage1-orders", default=None, help="candidate passing orders: guess, all or K (default: the planner's)"
+    )
     run.add_argument("--corridor-agent", type=int, default=None, help="agent whose corridor is drawn")
     run.add_argument("--json", default=None, help="write the outcome JSON here")
     run.add_argument("--plots", default=None, help="write the figures into this folder")

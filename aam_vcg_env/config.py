@@ -7,7 +7,7 @@ Keys (``default_config()``):
                         ``"paper-montecarlo"`` (a fresh draw at every round from the episode RNG).
 ``n_agents``            agent count for scenario families (``paper-scaling``, ``paper-montecarlo``,
                         ``compact``); ``None`` uses the family's default.
-``variant``             ``"P1"`` .. ``"P5"`` (default ``"P4"``).
+``variant``             ``"P1"`` .. ``"P6"`` (default ``"P4"``; P6 is the strategyproof variant).
 ``action_type``         ``"continuous"``: ``Box(-1, 1)`` mapped linearly to ``log10 lambda`` in
                         ``[log10 lambda_min, log10 lambda_max]``; ``"discrete"``: an index into
                         ``multiplier_grid``.
@@ -24,6 +24,10 @@ Keys (``default_config()``):
 ``failure_utility``     utility assigned to every agent, in units of ``s_i``, when the mechanism
                         reports a failure (no allocation, or a failed execution): default ``-10``,
                         i.e. ``u_i = -10 s_i``; then the reward mode applies as usual.
+``pivot_failure``       ``"failure"`` (default): an outcome whose leave-one-out run failed after every
+                        candidate passing order (status ``pivot_failed``) gets the failure utility,
+                        so a failed pivot never turns an agent's game into P1's unnoticed;
+                        ``"fallback"``: its utilities with the fallback pivot (zero transfer).
 ``mechanism_options``   keyword options of :func:`planners.run` (``pivot``, ``bounded_mixing``, ...).
 ``outcome_cache_size``  how many outcomes (keyed by scenario, variant, reports, options) to keep;
                         0 disables the cache.
@@ -40,6 +44,7 @@ from typing import Any
 import numpy as np
 
 import planners
+from aam_vcg_env.rewards import PIVOT_FAILURE_MODES
 from planners import ValidationError
 from planners.errors import finite_number
 
@@ -62,6 +67,7 @@ def default_config() -> dict[str, Any]:
         "reward_mode": "utility",
         "rounds": 1,
         "failure_utility": -10.0,
+        "pivot_failure": "failure",
         "mechanism_options": {},
         "outcome_cache_size": 256,
         "include_timings": False,
@@ -92,6 +98,7 @@ def _validate(config: dict[str, Any]) -> None:
     _choice(config, "action_type", ACTION_TYPES)
     _choice(config, "report", REPORTS)
     _choice(config, "reward_mode", REWARD_MODES)
+    _choice(config, "pivot_failure", PIVOT_FAILURE_MODES)
     if config["render_mode"] is not None:
         _choice(config, "render_mode", RENDER_MODES)
     scenario = config["scenario"]

@@ -65,7 +65,11 @@ class LandingParallelEnv(ParallelEnv):
         self.render_mode = cfg["render_mode"]
         self._viewer = None  # aam_vcg_env.viewer.Viewer, created on the first rgb_array render
         self.generator = generator if generator is not None else make_generator(cfg["scenario"], cfg["n_agents"])
-        self.reward_fn = reward_fn if reward_fn is not None else make_reward(cfg["reward_mode"], cfg["failure_utility"])
+        self.reward_fn = (
+            reward_fn
+            if reward_fn is not None
+            else make_reward(cfg["reward_mode"], cfg["failure_utility"], cfg["pivot_failure"])
+        )
         self.variant = cfg["variant"]
         self.rounds = cfg["rounds"]
         self.mechanism_options = dict(cfg["mechanism_options"])

@@ -2,7 +2,9 @@
 
 Each maps an outcome to one reward per agent. A failed outcome (no allocation, a failed
 execution, or unsafe trajectories) counts as the utility ``failure_utility * s_i`` for every
-agent, so training never sees NaN.
+agent, so training never sees NaN. So does ``pivot_failed`` (a leave-one-out run failed after
+every candidate passing order, so that agent's transfer is the zero fallback and its game would
+silently be P1's), unless ``pivot_failure="fallback"`` keeps the fallback utilities as before.
 """
 
 from __future__ import annotations
@@ -16,8 +18,14 @@ import planners
 from planners.cost import trajectory_cost
 from planners.initial_guess import initial_guess
 
-#: statuses whose utilities are used as they are (pivot_failed keeps a safe allocation)
-USABLE_STATUSES = (planners.Status.OK, planners.Status.PIVOT_FAILED)
+#: statuses whose utilities are used as they are, per ``pivot_failure`` mode
+USABLE_BY_PIVOT_FAILURE = {
+    "failure": (planners.Status.OK,),
+    "fallback": (planners.Status.OK, planners.Status.PIVOT_FAILED),  # the fallback pivot's utilities
+}
+PIVOT_FAILURE_MODES = tuple(USABLE_BY_PIVOT_FAILURE)
+#: the statuses a safe allocation has (pivot_failed keeps one)
+USABLE_STATUSES = USABLE_BY_PIVOT_FAILURE["fallback"]
 
 
 def utility_scale(problem: planners.Problem) -> np.ndarray:
@@ -35,9 +43,12 @@ def utility_scale(problem: planners.Problem) -> np.ndarray:
     )
 
 
-def effective_utility(outcome: planners.Outcome, scale: np.ndarray, failure_utility: float) -> np.ndarray:
-    """The outcome's utilities, or ``failure_utility * s_i`` when it failed."""
-    if outcome.status in USABLE_STATUSES and np.all(np.isfinite(outcome.utility)):
+def effective_utility(
+    outcome: planners.Outcome, scale: np.ndarray, failure_utility: float, pivot_failure: str = "failure"
+) -> np.ndarray:
+    """The outcome's utilities, or ``failure_utility * s_i`` when it failed (``pivot_failed``
+    counts as failed unless ``pivot_failure == "fallback"``)."""
+    if outcome.status in USABLE_BY_PIVOT_FAILURE[pivot_failure] and np.all(np.isfinite(outcome.utility)):
         return np.asarray(outcome.utility, dtype=float)
     return failure_utility * scale
 
@@ -54,18 +65,22 @@ class RewardFunction(Protocol):
 class UtilityReward:
     """``r_i = u_i = -J_i - t_i``."""
 
-    def __init__(self, failure_utility: float = -10.0) -> None:
+    def __init__(self, failure_utility: float = -10.0, pivot_failure: str = "failure") -> None:
         self.failure_utility = failure_utility
+        self.pivot_failure = pivot_failure
+
+    def utility(self, outcome: planners.Outcome, scale: np.ndarray) -> np.ndarray:
+        return effective_utility(outcome, scale, self.failure_utility, self.pivot_failure)
 
     def __call__(self, outcome, scale, truthful_outcome) -> np.ndarray:
-        return effective_utility(outcome, scale, self.failure_utility)
+        return self.utility(outcome, scale)
 
 
 class ScaledUtilityReward(UtilityReward):
     """``r_i = u_i / s_i`` (see :func:`utility_scale`)."""
 
     def __call__(self, outcome, scale, truthful_outcome) -> np.ndarray:
-        return effective_utility(outcome, scale, self.failure_utility) / scale
+        return self.utility(outcome, scale) / scale
 
 
 class TruthfulGainReward(UtilityReward):
@@ -73,15 +88,16 @@ class TruthfulGainReward(UtilityReward):
     type, the others' reports held fixed (one extra mechanism run per agent, cached)."""
 
     def __call__(self, outcome, scale, truthful_outcome) -> np.ndarray:
-        utility = effective_utility(outcome, scale, self.failure_utility)
+        utility = self.utility(outcome, scale)
         gains = np.zeros_like(utility)
         for i in range(len(utility)):
             if np.all(outcome.multipliers[i] == 1.0):
                 continue  # already truthful: the gain is zero by definition
-            truth = effective_utility(truthful_outcome(i), scale, self.failure_utility)
+            truth = self.utility(truthful_outcome(i), scale)
             gains[i] = utility[i] - truth[i]
         return gains
 
 
-def make_reward(mode: str, failure_utility: float) -> RewardFunction:
-    return {"utility": UtilityReward, "scaled": ScaledUtilityReward, "gain": TruthfulGainReward}[mode](failure_utility)
+def make_reward(mode: str, failure_utility: float, pivot_failure: str = "failure") -> RewardFunction:
+    classes = {"utility": UtilityReward, "scaled": ScaledUtilityReward, "gain": TruthfulGainReward}
+    return classes[mode](failure_utility, pivot_failure)

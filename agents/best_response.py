@@ -111,7 +111,9 @@ class BestResponse:
             multipliers = others.copy()
             multipliers[i] = lam
             outcome: planners.Outcome = env.evaluate(multipliers)
-            return float(effective_utility(outcome, env.scale, env.config["failure_utility"])[i])
+            return float(
+                effective_utility(outcome, env.scale, env.config["failure_utility"], env.config["pivot_failure"])[i]
+            )
 
         return utility_of
 

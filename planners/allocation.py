@@ -14,6 +14,7 @@ Every variant but P2 then re-solves each agent's QP with ``mu*`` fixed: the allo
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -24,6 +25,7 @@ from planners.halfspaces import Halfspaces, build_halfspaces, nominal_margins, r
 from planners.initial_guess import initial_guess
 from planners.joint_qp import JointShape
 from planners.options import MechanismOptions
+from planners.passing_orders import Order, candidate_orders
 from planners.problem import Problem
 from planners.results import SolveRecord, Stage1Result, TrajectorySet
 from planners.safety import pairwise_min_distance
@@ -57,6 +59,8 @@ class Allocation:
     central_calls: int = 0
     records: tuple[SolveRecord, ...] = ()
     timings: dict = field(default_factory=dict)
+    stage1_order: tuple[int, ...] | None = None  # the winning candidate's passing order (None: documented guess)
+    candidates: int = 1  # how many candidate starts were run
 
     @property
     def ok(self) -> bool:
@@ -76,7 +80,7 @@ def solve_stage1(
     """Stage 1 from the documented deterministic guess (or the one given).
 
     ``solver="scp"`` tries the sequential convex solver first and falls back to IPOPT from
-    the same guess when it fails (the record then says ``ipopt after scp: ...``).
+    SCP's last feasible iterate when it fails (the record then says ``ipopt after scp: ...``).
     ``inter_sample`` selects the continuous-time separation rows; ``max_iter`` is IPOPT's
     iteration limit.
     """
@@ -87,7 +91,9 @@ def solve_stage1(
         result = cache.central_scp(CentralShape(*dims, inter_sample=inter_sample)).solve(problem, weights, start)
         if result.record.success:
             return result
-        fallback = cache.central(shape).solve(problem, weights, start)
+        # IPOPT starts where SCP stopped (its last feasible iterate, or the guess when it had
+        # none), so a fallback does not leave the passing order SCP was in
+        fallback = cache.central(shape).solve(problem, weights, result.trajectories)
         status = f"ipopt after scp ({result.record.return_status}): {fallback.record.return_status}"
         record = replace(fallback.record, return_status=status, seconds=fallback.record.seconds + result.record.seconds)
         return replace(fallback, record=record)
@@ -220,8 +226,58 @@ def allocate(
     options: MechanismOptions,
     cache: SolverCache,
     guess: TrajectorySet | None = None,
+    orders: Sequence[Order | None] | None = None,
 ) -> Allocation:
-    """Run the allocation pipeline of ``variant`` for reported ``weights``."""
+    """Run the allocation pipeline of ``variant`` for reported ``weights`` from every candidate
+    passing order and keep the best (section 3b of DESIGN).
+
+    ``orders`` defaults to :func:`planners.passing_orders.candidate_orders` of
+    ``options.stage1_orders`` (a leave-one-out run passes the induced orders). The whole pipeline
+    runs from each order's start and the candidate with the lowest final *reported social cost*
+    ``sum_i J_i(y*, theta~_i)`` wins, ties to the earlier candidate: that is the quantity the
+    transfers and the incentive argument are about, and the corridor QPs after Stage 1 cost little
+    beside it (a lower Stage-1 objective did not always give a lower final cost when measured).
+    With a ``guess`` (``loo_guess="allocation"``) the pipeline runs once from it.
+    """
+    if guess is not None:
+        return allocate_from(problem, weights, variant, options, cache, guess)
+    candidates = tuple(orders) if orders is not None else candidate_orders(problem, options.stage1_orders)
+    runs = [
+        allocate_from(problem, weights, variant, options, cache, TrajectorySet(*initial_guess(problem, order)), order)
+        for order in candidates
+    ]
+    ok = [run for run in runs if run.ok]
+    best = min(ok, key=lambda run: float(np.sum(run.reported_cost))) if ok else runs[0]  # min keeps the first tie
+    if len(runs) == 1:
+        return best
+    timings: dict[str, float] = {}
+    for run in runs:
+        for key, seconds in run.timings.items():
+            timings[key] = timings.get(key, 0.0) + seconds
+    message = best.message
+    if not ok:
+        message = f"all {len(runs)} candidate passing orders failed; the first: {best.message}"
+    return replace(
+        best,
+        message=message,
+        central_calls=sum(run.central_calls for run in runs),
+        records=tuple(record for run in runs for record in run.records),
+        timings=timings,
+        candidates=len(runs),
+    )
+
+
+def allocate_from(
+    problem: Problem,
+    weights: Weights,
+    variant: str,
+    options: MechanismOptions,
+    cache: SolverCache,
+    start: TrajectorySet | None = None,
+    order: Order | None = None,
+) -> Allocation:
+    """The pipeline of ``variant`` once, Stage 1 from ``start`` (the documented guess if None);
+    ``order`` is recorded as the allocation's ``stage1_order``."""
     n = problem.n_agents
     calls = CALLS_PER_PIPELINE[variant](n)
     timings: dict[str, float] = {}
@@ -230,11 +286,13 @@ def allocate(
     def result(status: Status, message: str = "", **parts) -> Allocation:
         parts.setdefault("reported_cost", np.full(n, np.nan))
         parts.setdefault("trajectories", None)
-        return Allocation(status, message, central_calls=calls, records=tuple(records), timings=timings, **parts)
+        return Allocation(
+            status, message, central_calls=calls, records=tuple(records), timings=timings, stage1_order=order, **parts
+        )
 
     started = time.perf_counter()
     stage1 = solve_stage1(
-        problem, weights, cache, guess, options.stage1_solver, options.inter_sample_safety, options.stage1_max_iter
+        problem, weights, cache, start, options.stage1_solver, options.inter_sample_safety, options.stage1_max_iter
     )
     timings["stage1"] = time.perf_counter() - started
     records.append(stage1.record)

@@ -109,6 +109,30 @@ class Halfspaces:
         gap[:, :, :horizon] = np.minimum(gap[:, :, :horizon], self.interval_gap.min(axis=-1))
         return gap
 
+    def without(self, agent: int) -> Halfspaces:
+        """The library with ``agent`` and every row that involves it removed (P6's pivot range)."""
+        keep = [a for a in range(self.n_agents) if a != agent]
+
+        def pairs(arr):
+            return None if arr is None else arr[np.ix_(keep, keep)]
+
+        def agents(arr):
+            return None if arr is None else arr[keep]
+
+        return Halfspaces(
+            pairs(self.normal),
+            pairs(self.anchor),
+            pairs(self.gap),
+            agents(self.obstacle_normal),
+            agents(self.obstacle_offset),
+            self.radius,
+            pairs(self.interval_normal),
+            pairs(self.interval_anchor),
+            pairs(self.interval_gap),
+            agents(self.interval_obstacle_normal),
+            agents(self.interval_obstacle_offset),
+        )
+
     def mixing_bounds(self, bounded: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """Bounds on ``mu_ab``: ``[r_c/d, 1 - r_c/d]`` (feasibility-preserving) or ``[0, 1]``.
 

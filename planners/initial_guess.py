@@ -15,6 +15,17 @@ initial guess leads to. The guess is documented and depends on the problem data 
 2. any guessed position inside an obstacle inflated by ``r + delta`` is pushed radially onto
    the inflated boundary (this moves a path that grazes a wall into the opening);
 3. velocities and controls are the finite differences of the positions, clipped to the bounds.
+
+**A start per passing order** (``order`` given, :mod:`planners.passing_orders`). The landing-rank
+stagger above does not decide who passes the tunnel first when the agents' distances differ (a
+short path crosses the middle early whatever its rank), so an ordered start times the crossing
+instead. The *bottleneck point* ``b`` is the mean of the obstacle centres (the tunnel's middle;
+without obstacles, the mean of all starts and goals). Agent ``i``'s segment comes closest to ``b``
+at ``s_i = clip((b - p0_i)'(g_i - p0_i) / ||g_i - p0_i||^2, 0, 1)``, which the smoothstep reaches at
+``tau_i = 1/2 - sin(asin(1 - 2 s_i) / 3)``, i.e. at step ``c_i = tau_i D_i``. In the order
+``a_0, a_1, ...`` the crossing steps are ``c_{a_0} = tau D_fastest`` and
+``c_{a_r} = max(tau_{a_r} D_fastest, c_{a_{r-1}} + ORDER_SPACING_STEPS)``, and
+``D_i = min(L_i, ceil(c_i / tau_i))``. Everything else is as above.
 """
 
 from __future__ import annotations
@@ -24,6 +35,8 @@ import numpy as np
 from planners.problem import Problem
 
 GUESS_STAGGER_STEPS = 3
+#: steps between consecutive crossings of the bottleneck in an ordered start (about 2r at v_max)
+ORDER_SPACING_STEPS = 3
 
 
 def smoothstep_positions(start: np.ndarray, goal: np.ndarray, landing_step: int, horizon: int) -> np.ndarray:
@@ -48,25 +61,66 @@ def push_out_of_obstacles(positions: np.ndarray, problem: Problem) -> np.ndarray
     return out
 
 
+def _fastest_duration(problem: Problem, i: int) -> int:
+    """``ceil(1.5 d_i / (v_max dt))``: the shortest rest-to-rest smoothstep within ``v_max``."""
+    agent, dyn = problem.agents[i], problem.dynamics
+    dist = float(np.abs(agent.goal[:2] - agent.x0[:2]).max())
+    return int(np.ceil(1.5 * dist / (dyn.v_max * dyn.dt)))
+
+
 def guess_durations(problem: Problem) -> list[int]:
     """``D_i = min(L_i, ceil(1.5 d_i / (v_max dt)) + GUESS_STAGGER_STEPS * rank_i)``."""
-    dyn = problem.dynamics
     order = sorted(range(problem.n_agents), key=lambda i: (problem.agents[i].landing_step, i))
     rank = {agent: r for r, agent in enumerate(order)}
     durations = []
     for i, agent in enumerate(problem.agents):
-        dist = float(np.abs(agent.goal[:2] - agent.x0[:2]).max())
-        fastest = int(np.ceil(1.5 * dist / (dyn.v_max * dyn.dt)))
+        fastest = _fastest_duration(problem, i)
         durations.append(max(1, min(agent.landing_step, fastest + GUESS_STAGGER_STEPS * rank[i])))
     return durations
 
 
-def initial_guess(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
-    """``(states (N, T+1, 4), controls (N, T, 2))`` of the documented guess."""
+def bottleneck_point(problem: Problem) -> np.ndarray:
+    """``b``: the mean obstacle centre, or the mean of all starts and goals without obstacles."""
+    if problem.obstacles:
+        return np.mean([o.center for o in problem.obstacles], axis=0)
+    return np.mean([p for a in problem.agents for p in (a.x0[:2], a.goal[:2])], axis=0)
+
+
+def crossing_fraction(problem: Problem, i: int, point: np.ndarray) -> float:
+    """``tau_i``: the time fraction at which agent ``i``'s smoothstep path is closest to ``point``."""
+    agent = problem.agents[i]
+    path = agent.goal[:2] - agent.x0[:2]
+    length2 = float(path @ path)
+    s = 0.0 if length2 == 0.0 else float(np.clip((point - agent.x0[:2]) @ path / length2, 0.0, 1.0))
+    return float(0.5 - np.sin(np.arcsin(1.0 - 2.0 * s) / 3.0))  # inverse of s = 3 tau^2 - 2 tau^3
+
+
+def ordered_durations(problem: Problem, order) -> list[int]:
+    """``D_i`` of the start that crosses the bottleneck in ``order`` (see the module docstring)."""
+    point = bottleneck_point(problem)
+    durations = [0] * problem.n_agents
+    previous = -np.inf
+    for i in order:
+        fastest = _fastest_duration(problem, i)
+        tau = crossing_fraction(problem, i, point)
+        if tau <= 0.0:  # the path is closest to b at its start: the crossing cannot be timed
+            durations[i] = fastest
+            continue
+        crossing = max(tau * fastest, previous + ORDER_SPACING_STEPS)
+        durations[i] = int(np.ceil(crossing / tau - 1e-9))
+        previous = tau * durations[i]
+    landing = [a.landing_step for a in problem.agents]
+    return [max(1, min(d, L)) for d, L in zip(durations, landing, strict=True)]
+
+
+def initial_guess(problem: Problem, order=None) -> tuple[np.ndarray, np.ndarray]:
+    """``(states (N, T+1, 4), controls (N, T, 2))`` of the documented guess; with ``order`` (a
+    permutation of the agents, first to pass first) the start timed to cross in that order."""
     T, dt, dyn = problem.horizon, problem.dynamics.dt, problem.dynamics
     states = np.zeros((problem.n_agents, T + 1, 4))
     controls = np.zeros((problem.n_agents, T, 2))
-    for i, (agent, duration) in enumerate(zip(problem.agents, guess_durations(problem), strict=True)):
+    durations = guess_durations(problem) if order is None else ordered_durations(problem, order)
+    for i, (agent, duration) in enumerate(zip(problem.agents, durations, strict=True)):
         pos = smoothstep_positions(agent.x0[:2], agent.goal[:2], duration, T)
         pos = push_out_of_obstacles(pos, problem)
         pos[0] = agent.x0[:2]

@@ -15,6 +15,7 @@ from planners.results import TrajectorySet
 from planners.safety import check_safety
 from planners.solver_cache import SolverCache, default_cache
 from planners.status import Status
+from planners.strategyproof import allocate_in_range, reference_range
 from planners.transfers import clarke_pivot_transfers, submit_leave_one_out
 
 
@@ -64,7 +65,10 @@ def run(
     true_weights = [(a.Q, a.Qf, a.R) for a in problem.agents]
     reported = [reported_weights(a, lam[i]) for i, a in enumerate(problem.agents)]
     loo_futures = submit_leave_one_out(problem, reported, variant, opts)  # None unless workers > 1
-    allocation = allocate(problem, reported, variant, opts, cache)
+    if variant == "P6":  # the allocation over the scenario's reference range (planners.strategyproof)
+        allocation = allocate_in_range(problem, reported, reference_range(problem, opts, cache), opts, cache)
+    else:
+        allocation = allocate(problem, reported, variant, opts, cache)
     timings = {f"{k}_s": v for k, v in allocation.timings.items()}
     n = problem.n_agents
     if not allocation.ok:

@@ -8,8 +8,9 @@ import numpy as np
 
 from planners.corridor_qp import QP_BACKENDS
 from planners.errors import ValidationError, finite_number
+from planners.passing_orders import check_orders_setting
 
-VARIANTS = ("P1", "P2", "P3", "P4", "P5")
+VARIANTS = ("P1", "P2", "P3", "P4", "P5", "P6")
 PIVOT_MODES = ("pipeline", "best")
 LOO_GUESSES = ("cold", "allocation")
 STAGE1_SOLVERS = ("ipopt", "scp")
@@ -50,6 +51,11 @@ class MechanismOptions:
         stage1_max_iter: IPOPT's iteration limit in Stage 1 (the NLP, and the fallback of SCP).
             Hitting it is the status ``stage1_failed`` (``Maximum_Iterations_Exceeded``).
         qp_max_iter: iteration limit of every corridor / joint QP (PIQP, and IPOPT's fallback).
+        stage1_orders: the candidate passing orders Stage 1 starts from
+            (:mod:`planners.passing_orders`): ``"guess"`` (the single documented start), an integer
+            ``K`` (the landing order, then the ``K - 1`` orders nearest to it) or ``"all"``. The
+            pipeline runs from each and the lowest reported social cost wins; leave-one-out runs
+            use the induced orders. For P6 it is the set of reference candidates.
     """
 
     bounded_mixing: bool = True
@@ -63,6 +69,7 @@ class MechanismOptions:
     continuous_safety: bool | None = None
     stage1_max_iter: int = 3000
     qp_max_iter: int = 1000
+    stage1_orders: str | int = "guess"
 
     def __post_init__(self) -> None:
         if not isinstance(self.bounded_mixing, bool):
@@ -89,3 +96,4 @@ class MechanismOptions:
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                 raise ValidationError(name, f"must be an integer >= 1, got {value!r}")
             object.__setattr__(self, name, int(value))
+        check_orders_setting(self.stage1_orders)

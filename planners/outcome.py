@@ -73,6 +73,11 @@ class Outcome:
     def n_agents(self) -> int:
         return self.problem.n_agents
 
+    @property
+    def failed_pivots(self) -> tuple[int, ...]:
+        """The agents whose leave-one-out run failed (their pivot is the fallback)."""
+        return tuple(i for i, source in enumerate(self.pivot_source) if source == "fallback")
+
     # -- JSON ------------------------------------------------------------------------------------
     def to_dict(self, include_timings: bool = True) -> dict[str, Any]:
         """The outcome JSON of DESIGN section 5 (NaN and +-inf become ``null``: strict JSON)."""
@@ -104,6 +109,9 @@ class Outcome:
             "continuous_safety": bool(self.safety.continuous),
             "safe": bool(self.safe),
             "central_calls": int(self.central_calls),
+            # the winning candidate's passing order (null: the single documented guess)
+            "stage1_order": None if self.allocation.stage1_order is None else list(self.allocation.stage1_order),
+            "failed_pivots": list(self.failed_pivots),
             "status": self.status.value,
             "message": self.message,
             "timings": dict(self.timings) if include_timings else {},

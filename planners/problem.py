@@ -50,6 +50,24 @@ def cost_bound(agent: AgentSpec, dynamics: Dynamics, horizon: int) -> float:
         return float((horizon + 1) * (state + control))
 
 
+def _nominal_reference() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    Q = np.diag([22.5, 22.5, 60.0, 60.0])
+    matrices = (Q, Q.copy(), np.eye(CONTROL_DIM))
+    for m in matrices:
+        m.setflags(write=False)
+    return matrices
+
+
+#: the paper's nominal type ``Q = diag(22.5, 22.5, 60, 60)``, ``Qf = Q``, ``R = I``: P6's default
+#: public reference for every agent
+NOMINAL_REFERENCE = _nominal_reference()
+
+
+def reference_type(agent: AgentSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Agent ``i``'s public reference ``(Q, Qf, R)`` (:data:`NOMINAL_REFERENCE` unless set)."""
+    return agent.reference if agent.reference is not None else NOMINAL_REFERENCE
+
+
 def _check_psd(matrix: np.ndarray, name: str) -> None:
     if not np.allclose(matrix, matrix.T, rtol=1e-9, atol=1e-12):
         raise ValidationError(name, "must be symmetric")
@@ -103,7 +121,9 @@ class AgentSpec:
     """One aircraft: start ``x0``, goal state, landing step ``L_i`` and true type ``theta_i``.
 
     ``theta_i = (Q_i, Qf_i, R_i)``; the goal must be a rest state (zero velocity), since the
-    agent holds it for every step ``k >= L_i``.
+    agent holds it for every step ``k >= L_i``. ``reference`` is the *public* reference type
+    ``(Q, Qf, R)`` the strategyproof variant P6 builds its corridors on (DESIGN section 3b);
+    ``None`` means the paper's nominal weights (:data:`NOMINAL_REFERENCE`).
     """
 
     x0: np.ndarray
@@ -112,6 +132,7 @@ class AgentSpec:
     Q: np.ndarray
     Qf: np.ndarray
     R: np.ndarray
+    reference: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "x0", _frozen_array(self.x0, "x0", (STATE_DIM,)))
@@ -121,6 +142,16 @@ class AgentSpec:
         object.__setattr__(self, "R", _frozen_array(self.R, "R", (CONTROL_DIM, CONTROL_DIM)))
         for name in ("Q", "Qf", "R"):
             _check_psd(getattr(self, name), name)
+        if self.reference is not None:
+            if not isinstance(self.reference, (tuple, list)) or len(self.reference) != 3:
+                raise ValidationError("reference", "expected (Q, Qf, R)")
+            shapes = ((STATE_DIM, STATE_DIM), (STATE_DIM, STATE_DIM), (CONTROL_DIM, CONTROL_DIM))
+            matrices = []
+            for name, value, shape in zip(("Q", "Qf", "R"), self.reference, shapes, strict=True):
+                matrix = _frozen_array(value, f"reference.{name}", shape)
+                _check_psd(matrix, f"reference.{name}")
+                matrices.append(matrix)
+            object.__setattr__(self, "reference", tuple(matrices))
         step = self.landing_step
         if isinstance(step, bool) or not isinstance(step, (int, np.integer)) or step < 1:
             raise ValidationError("landing_step", f"must be an integer >= 1, got {step!r}")

@@ -29,11 +29,31 @@ def problem_to_dict(problem: Problem) -> dict[str, Any]:
                 "Q": a.Q.tolist(),
                 "Qf": a.Qf.tolist(),
                 "R": a.R.tolist(),
+                # the public P6 reference, written only when the scenario sets one
+                **({} if a.reference is None else {"reference": _reference_to_dict(a.reference)}),
             }
             for a in problem.agents
         ],
         "horizon_steps": problem.horizon_steps,
     }
+
+
+def _reference_to_dict(reference) -> dict[str, Any]:
+    return {name: m.tolist() for name, m in zip(("Q", "Qf", "R"), reference, strict=True)}
+
+
+def _reference_from_dict(value, where: str):
+    """``{"Q", "Qf" (default Q), "R"}`` -> ``(Q, Qf, R)``, or None when absent."""
+    if value is None:
+        return None
+    if not isinstance(value, Mapping):
+        raise ValidationError(f"{where}reference", "expected a mapping with Q, Qf and R")
+    Q = _matrix(_field(value, "Q", f"{where}reference."), "reference.Q")
+    return (
+        Q,
+        _matrix(value.get("Qf", value.get("Q")), "reference.Qf"),
+        _matrix(_field(value, "R", f"{where}reference."), "reference.R"),
+    )
 
 
 def _field(data: Mapping, key: str, where: str):
@@ -69,6 +89,7 @@ def problem_from_dict(data: Mapping[str, Any]) -> Problem:
                     Q=_matrix(_field(spec, "Q", where), "Q"),
                     Qf=_matrix(spec.get("Qf", spec.get("Q")), "Qf"),
                     R=_matrix(_field(spec, "R", where), "R"),
+                    reference=_reference_from_dict(spec.get("reference"), where),
                 )
             )
         except ValidationError as exc:

@@ -2,17 +2,27 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
+from cachetools import LRUCache
+
 from planners.corridor_qp import CorridorQP, CorridorShape
 from planners.joint_qp import JointCorridorQP, JointShape
 from planners.stage1 import CentralNLP, CentralShape
 from planners.stage1_scp import CentralSCP
 
+#: scenarios whose P6 reference range a cache keeps (least recently used dropped first)
+REFERENCE_RANGES = 32
+
 
 class SolverCache:
-    """Holds one built solver per shape. Solvers keep no state between calls (every call
-    passes its own initial guess), so sharing a cache never changes a result."""
+    """Holds one built solver per shape, and P6's reference ranges per scenario. Solvers keep no
+    state between calls (every call passes its own initial guess) and a range depends on the
+    scenario alone, so sharing a cache never changes a result."""
 
     def __init__(self) -> None:
+        self._ranges: LRUCache = LRUCache(maxsize=REFERENCE_RANGES)
         self._central: dict[CentralShape, CentralNLP] = {}
         self._central_scp: dict[CentralShape, CentralSCP] = {}
         self._corridor: dict[CorridorShape, CorridorQP] = {}
@@ -37,6 +47,13 @@ class SolverCache:
         if shape not in self._joint:
             self._joint[shape] = JointCorridorQP(shape)
         return self._joint[shape]
+
+    def reference_range(self, key: str, build: Callable[[], Any]) -> Any:
+        """The P6 range stored under ``key`` (:func:`planners.strategyproof.range_key`), built by
+        ``build()`` on a miss."""
+        if key not in self._ranges:
+            self._ranges[key] = build()
+        return self._ranges[key]
 
     def __len__(self) -> int:
         return len(self._central) + len(self._central_scp) + len(self._corridor) + len(self._joint)

@@ -12,16 +12,18 @@ from __future__ import annotations
 
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from planners.allocation import Allocation, Weights, allocate
 from planners.options import MechanismOptions
+from planners.passing_orders import candidate_orders, induced_orders, retry_orders
 from planners.problem import Problem
 from planners.results import SolveRecord
 from planners.solver_cache import SolverCache, default_cache
 from planners.status import Status
+from planners.strategyproof import allocate_in_range, reference_range
 
 #: where agent i's pivot cost came from
 PIVOT_SOURCES = ("pipeline", "allocation", "fallback")
@@ -53,11 +55,34 @@ def leave_one_out(
     """``y*_{-i}``: ``variant``'s pipeline re-run without ``agent`` (same horizon and airspace).
 
     With ``options.loo_guess == "allocation"`` Stage 1 starts from ``allocation`` without the agent.
+    Otherwise it searches the orders the full problem's candidates induce on the others
+    (:func:`planners.passing_orders.induced_orders`); if every one fails, it tries
+    :data:`planners.passing_orders.RETRY_ORDERS` further nearest orders before giving up. All of
+    them depend on the scenario only, so the pivot ignores ``agent``'s report.
     """
-    guess = allocation.trajectories.without(agent) if options.loo_guess == "allocation" else None
     loo_weights = [w for j, w in enumerate(weights) if j != agent]
     cache = cache if cache is not None else default_cache()
-    return allocate(problem.without(agent), loo_weights, variant, options, cache, guess=guess)
+    reduced = problem.without(agent)
+    if variant == "P6":
+        return allocate_in_range(
+            reduced, loo_weights, reference_range(problem, options, cache).without(agent), options, cache
+        )
+    if options.loo_guess == "allocation":
+        return allocate(reduced, loo_weights, variant, options, cache, guess=allocation.trajectories.without(agent))
+    orders = induced_orders(candidate_orders(problem, options.stage1_orders), agent)
+    run = allocate(reduced, loo_weights, variant, options, cache, orders=orders)
+    retry = retry_orders(reduced, orders) if not run.ok else ()
+    if not retry:
+        return run
+    again = allocate(reduced, loo_weights, variant, options, cache, orders=retry)
+    message = f"{again.message}; after the induced orders failed ({run.message})" if not again.ok else again.message
+    return replace(
+        again,
+        message=message,
+        central_calls=run.central_calls + again.central_calls,
+        records=run.records + again.records,
+        candidates=run.candidates + again.candidates,
+    )
 
 
 _POOLS: dict[int, ProcessPoolExecutor] = {}
@@ -76,9 +101,10 @@ def submit_leave_one_out(problem: Problem, weights: Weights, variant: str, optio
     With cold leave-one-out guesses they do not depend on the allocation, so the full pipeline
     (in this process) and the ``N`` leave-one-out pipelines (in ``workers`` processes) overlap.
     Returns the futures, or None when they must run after the allocation (``workers == 1``,
-    ``loo_guess == "allocation"``, a single agent, or P1, which has no transfers).
+    ``loo_guess == "allocation"``, a single agent, P1, which has no transfers, or P6, whose pivots
+    are a few QPs on the range this process holds).
     """
-    if options.workers <= 1 or options.loo_guess != "cold" or problem.n_agents < 2 or variant == "P1":
+    if options.workers <= 1 or options.loo_guess != "cold" or problem.n_agents < 2 or variant in ("P1", "P6"):
         return None
     pool = worker_pool(options.workers)
     # each worker process uses its own process-wide solver cache; results are identical
@@ -89,7 +115,7 @@ def _leave_one_out_runs(problem, weights, allocation, variant, options, cache, f
     n = problem.n_agents
     if futures is not None:
         return [f.result() for f in futures]
-    if options.workers <= 1:
+    if options.workers <= 1 or variant == "P6":
         return [leave_one_out(problem, weights, i, variant, options, cache, allocation) for i in range(n)]
     pool = worker_pool(options.workers)
     futures = [pool.submit(leave_one_out, problem, weights, i, variant, options, None, allocation) for i in range(n)]

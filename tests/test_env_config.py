@@ -191,6 +191,7 @@ def test_default_config_values():
         "reward_mode": "utility",
         "rounds": 1,
         "failure_utility": -10.0,
+        "pivot_failure": "failure",
         "mechanism_options": {},
         "outcome_cache_size": 256,
         "include_timings": False,

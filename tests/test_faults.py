@@ -241,6 +241,13 @@ def test_execution_failure_in_the_environment():
 
 
 # -- pivot_failed ----------------------------------------------------------------------------------------------
+@pytest.fixture
+def no_order_retries(monkeypatch):
+    """A failed leave-one-out run normally retries further passing orders before its pivot fails;
+    with none left to try, an iteration limit reaches ``pivot_failed`` again."""
+    monkeypatch.setattr(planners.passing_orders, "RETRY_ORDERS", 0)
+
+
 def pivot_failure_limit() -> int:
     """A QP iteration limit at which compact(3) under P3 allocates but a leave-one-out pipeline fails."""
     lam = scenarios.nominal_multipliers(3)
@@ -250,7 +257,7 @@ def pivot_failure_limit() -> int:
     pytest.fail("no QP iteration limit separates the allocation from a leave-one-out run")
 
 
-def test_pivot_failure_falls_back_to_zero_transfer():
+def test_pivot_failure_falls_back_to_zero_transfer(no_order_retries):
     limit = pivot_failure_limit()
     lam = scenarios.nominal_multipliers(3)
     outcome = planners.run(COMPACT3, lam, "P3", qp_max_iter=limit)
@@ -258,28 +265,50 @@ def test_pivot_failure_falls_back_to_zero_transfer():
     # the allocation and the execution are fine and checked safe
     assert outcome.safe and np.all(np.isfinite(outcome.utility))
     fallback = [i for i, source in enumerate(outcome.pivot_source) if source == "fallback"]
-    assert fallback
+    assert fallback and list(outcome.failed_pivots) == fallback
     reported = outcome.reported_cost
     for i in fallback:  # the pivot is the others' reported cost in y*: a zero transfer
         assert outcome.pivot_cost[i] == pytest.approx(reported.sum() - reported[i], rel=1e-12)
         assert outcome.transfer[i] == pytest.approx(0.0, abs=1e-9 * reported.sum())
     data = outcome.to_dict()
-    assert data["status"] == "pivot_failed"
+    assert data["status"] == "pivot_failed" and data["failed_pivots"] == fallback
     assert [a["pivot_source"] for a in data["agents"]] == list(outcome.pivot_source)
 
 
-def test_pivot_failure_keeps_the_utilities_in_the_environment():
+def test_a_failed_pivot_retries_other_passing_orders(monkeypatch):
+    """At the limit where the induced order's leave-one-out run fails, the retry from the nearest
+    other orders finds a pivot: the agent keeps its transfer instead of silently playing P1."""
+    monkeypatch.setattr(planners.passing_orders, "RETRY_ORDERS", 0)
     limit = pivot_failure_limit()
-    env = aam_vcg_env.parallel_env(
-        scenario="compact", n_agents=3, variant="P3", mechanism_options={"qp_max_iter": limit}
-    )
-    env.reset(seed=0)
+    failed = planners.run(COMPACT3, scenarios.nominal_multipliers(3), "P3", qp_max_iter=limit).failed_pivots
+    monkeypatch.undo()
+    outcome = planners.run(COMPACT3, scenarios.nominal_multipliers(3), "P3", qp_max_iter=limit)
+    assert outcome.status is S.OK and outcome.failed_pivots == ()
+    assert all(outcome.pivot_source[i] == "pipeline" for i in failed)
+    # the retried runs are in the records and the calls: one more Stage 1 per retried order
+    stage1 = [r for r in outcome.solver_records if r.stage == "stage1"]
+    assert len(stage1) > 1 + COMPACT3.n_agents
+
+
+def test_pivot_failure_is_a_failure_reward_in_the_environment(no_order_retries):
+    limit = pivot_failure_limit()
     lam = scenarios.nominal_multipliers(3)
-    _, rewards, _, _, infos = env.step({a: env.codec.to_action(m) for a, m in zip(env.agents, lam, strict=True)})
-    assert env.last_outcome.status is S.PIVOT_FAILED
-    assert [rewards[a] for a in env.possible_agents] == pytest.approx(env.last_outcome.utility.tolist(), rel=1e-12)
-    assert all(info["status"] == "pivot_failed" and info["safe"] is True for info in infos.values())
-    assert env.cumulative_transfer == pytest.approx(env.last_outcome.transfer)
+    actions = None
+    for mode in ("failure", "fallback"):
+        env = aam_vcg_env.parallel_env(
+            scenario="compact", n_agents=3, variant="P3", mechanism_options={"qp_max_iter": limit}, pivot_failure=mode
+        )
+        env.reset(seed=0)
+        actions = {a: env.codec.to_action(m) for a, m in zip(env.agents, lam, strict=True)}
+        _, rewards, _, _, infos = env.step(actions)
+        assert env.last_outcome.status is S.PIVOT_FAILED
+        assert all(info["status"] == "pivot_failed" and info["safe"] is True for info in infos.values())
+        got = [rewards[a] for a in env.possible_agents]
+        if mode == "fallback":  # today's behaviour on request: the fallback pivot's utilities
+            assert got == pytest.approx(env.last_outcome.utility.tolist(), rel=1e-12)
+            assert env.cumulative_transfer == pytest.approx(env.last_outcome.transfer)
+        else:  # the default: a failed pivot is a failed step
+            assert got == pytest.approx((env.config["failure_utility"] * env.scale).tolist(), rel=1e-12)
 
 
 # -- unsafe ------------------------------------------------------------------------------------------------------

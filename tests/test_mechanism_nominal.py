@@ -15,7 +15,7 @@ from aam_vcg_env import scenarios
 from planners.allocation import CALLS_PER_PIPELINE
 
 #: central calls on the nominal N = 3 case, counted as the paper does
-EXPECTED_CALLS = {"P1": 5, "P2": 4, "P3": 8, "P4": 17, "P5": 12}
+EXPECTED_CALLS = {"P1": 5, "P2": 4, "P3": 8, "P4": 17, "P5": 12, "P6": 8}  # P6: (K + 1)(N + 1), K = 1
 
 
 def independent_min_separation(states: np.ndarray) -> float:
@@ -68,6 +68,10 @@ def test_separation_and_clearance(nominal_run, nominal_problem, variant):
 def test_central_calls(nominal_run, variant):
     outcome = nominal_run(variant)
     n = 3
+    if variant == "P6":  # one joint QP per reference candidate and a final re-solve, per range evaluation
+        K = outcome.allocation.candidates
+        assert outcome.central_calls == (K + 1) * (n + 1) == EXPECTED_CALLS[variant]
+        return
     per_run = CALLS_PER_PIPELINE[variant]
     loo = 0 if variant == "P1" else n * per_run(n - 1)
     assert outcome.central_calls == per_run(n) + loo == EXPECTED_CALLS[variant]

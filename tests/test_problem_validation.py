@@ -265,7 +265,7 @@ def test_bad_multipliers(multipliers):
 
 def test_unknown_variant():
     with pytest.raises(planners.ValidationError) as excinfo:
-        planners.run(scenarios.get("paper-nominal"), [1, 1, 1], "P6")
+        planners.run(scenarios.get("paper-nominal"), [1, 1, 1], "P7")
     assert_field(excinfo, "variant")
     assert "P4" in excinfo.value.reason
 

@@ -40,6 +40,10 @@ def _settings(args: argparse.Namespace, study: str) -> StudySettings:
     options = {"pivot": args.pivot, "bounded_mixing": not args.unbounded_mixing, "qp_backend": args.qp_backend}
     if args.stage1_solver is not None:
         options["stage1_solver"] = args.stage1_solver
+    if args.stage1_orders is not None:
+        from aam_vcg_env.cli import parse_orders
+
+        options["stage1_orders"] = parse_orders(args.stage1_orders)
     if args.workers is not None and args.workers < 1:
         raise planners.ValidationError("workers", f"must be >= 1, got {args.workers}")
     return StudySettings(
@@ -68,6 +72,9 @@ def _common(parser: argparse.ArgumentParser, study: str) -> None:
     mech.add_argument("--unbounded-mixing", action="store_true", help="the paper's mu in [0, 1]")
     mech.add_argument("--qp-backend", default="piqp", choices=("piqp", "ipopt"))
     mech.add_argument("--stage1-solver", default=None, choices=("ipopt", "scp"), help="(default: the planner's)")
+    mech.add_argument(
+        "--stage1-orders", default=None, help="candidate passing orders: guess, all or K (default: the planner's)"
+    )
 
 
 def _sweep(args: argparse.Namespace) -> int:

@@ -1,0 +1,215 @@
+"""P6: strategyproof by construction, a maximal-in-range VCG mechanism (DESIGN section 3b).
+
+1. *Range.* For every candidate passing order ``k`` (:mod:`planners.passing_orders`, option
+   ``stage1_orders``), Stage 1 is solved with the agents' **public reference types**
+   (:func:`planners.problem.reference_type`; default the paper's nominal ``Q``, ``Qf = Q``, ``R``),
+   never with the reports, from order ``k``'s start. Its halfspace library (section 3) with every
+   ``mu_ij,t`` free in ``[r_c/d, 1 - r_c/d]`` is candidate ``k``. The range depends on the scenario
+   alone: it is built once per scenario and kept in the :class:`planners.SolverCache`. Candidates
+   whose reference solve fails, or whose reference trajectories repeat an earlier candidate's
+   (every position within :data:`DUPLICATE_TOL`), are left out, again by the scenario alone.
+2. *Allocation.* For each candidate, P5's joint convex QP over all trajectories and all ``mu``
+   minimizes ``sum_i J_i(theta~_i)``; the candidate with the lowest reported social cost wins
+   (ties to the earlier candidate), and every agent re-solves in the winning corridors with
+   ``mu*`` fixed (the allocation ``y*``, as in P5).
+3. *Pivot* of ``i``: the same minimum over the same candidates with ``i`` and every row that
+   involves ``i`` removed (:meth:`ReferenceRange.without`). ``y*`` without ``i`` is feasible there,
+   so ``t_i >= 0`` up to the QP tolerance.
+4. *Execution* as in section 3, in the winning corridors with the true types.
+
+Why truth is dominant: agent ``i``'s value for a corridor is ``-min J_i(theta_i)`` over it; the
+allocation maximizes the sum of the reported values over a report-independent range (each
+candidate is a convex QP solved to tolerance, the candidates are enumerated) and the pivot ignores
+``i``'s report. What remains is numerical: the QP tolerance, and the tie-break
+``w sum (mu - 1/2)^2 / n_mu`` of the joint QP, which moves the optimum by at most ``w / 4`` of the
+normalized cost, i.e. a regret of at most about ``tie_break / 4`` times the reported social cost
+at the candidate's reference (``tie_break = 1e-6``: 2.5e-7 relative).
+
+The price: the corridors follow reference trajectories, not the reports, so the social
+valuation can be below P4's when the reports are far from the reference.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from planners.allocation import (
+    Allocation,
+    Weights,
+    costs_of,
+    solve_in_corridors,
+    solve_stage1,
+    with_ipopt_fallback,
+)
+from planners.halfspaces import Halfspaces, build_halfspaces, nominal_margins
+from planners.initial_guess import initial_guess
+from planners.joint_qp import JointShape
+from planners.options import MechanismOptions
+from planners.passing_orders import Order, candidate_orders
+from planners.problem import Problem, reference_type
+from planners.results import SolveRecord, TrajectorySet
+from planners.safety import pairwise_min_distance
+from planners.serialization import problem_to_dict
+from planners.solver_cache import SolverCache
+from planners.status import Status
+
+#: two reference solutions closer than this everywhere (m) are one candidate
+DUPLICATE_TOL = 1e-3
+
+
+@dataclass(frozen=True, eq=False)
+class ReferenceCandidate:
+    """One element of the range: the reference trajectories of ``order`` and their corridors."""
+
+    order: Order | None
+    nominal: TrajectorySet
+    halfspaces: Halfspaces
+
+    def without(self, agent: int) -> ReferenceCandidate:
+        return ReferenceCandidate(self.order, self.nominal.without(agent), self.halfspaces.without(agent))
+
+
+@dataclass(frozen=True, eq=False)
+class ReferenceRange:
+    """The report-independent range of P6 for one scenario (and the solves that built it)."""
+
+    candidates: tuple[ReferenceCandidate, ...]
+    records: tuple[SolveRecord, ...]
+    dropped: tuple[str, ...]  # why each left-out order was left out
+    seconds: float
+
+    def without(self, agent: int) -> ReferenceRange:
+        return replace(self, candidates=tuple(c.without(agent) for c in self.candidates))
+
+
+def range_key(problem: Problem, options: MechanismOptions) -> str:
+    """What the range depends on: the scenario's data (not its name) and the Stage-1 options."""
+    scenario = problem_to_dict(problem)
+    scenario.pop("name")
+    relevant = {
+        "stage1_orders": options.stage1_orders,
+        "stage1_solver": options.stage1_solver,
+        "stage1_max_iter": options.stage1_max_iter,
+        "inter_sample_safety": options.inter_sample_safety,
+    }
+    text = json.dumps({"scenario": scenario, "options": relevant}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def reference_range(problem: Problem, options: MechanismOptions, cache: SolverCache) -> ReferenceRange:
+    """The range of ``problem``, built on the first call and then taken from ``cache``."""
+    return cache.reference_range(range_key(problem, options), lambda: build_reference_range(problem, options, cache))
+
+
+def build_reference_range(problem: Problem, options: MechanismOptions, cache: SolverCache) -> ReferenceRange:
+    """Stage 1 with the public reference types from every candidate order's start."""
+    started = time.perf_counter()
+    weights = [reference_type(a) for a in problem.agents]
+    inter_sample = options.inter_sample_safety
+    needed = 2 * problem.radius + problem.separation_margin / 2  # as in planners.allocation
+    candidates, records, dropped = [], [], []
+    for order in candidate_orders(problem, options.stage1_orders):
+        start = TrajectorySet(*initial_guess(problem, order))
+        stage1 = solve_stage1(
+            problem, weights, cache, start, options.stage1_solver, inter_sample, options.stage1_max_iter
+        )
+        records.append(stage1.record)
+        nominal = stage1.trajectories
+        if not stage1.record.success:
+            dropped.append(f"order {order}: reference Stage 1 failed ({stage1.record.return_status})")
+            continue
+        if pairwise_min_distance(nominal.positions) < needed:
+            dropped.append(f"order {order}: reference separation below {needed:.6g} m")
+            continue
+        twin = next(
+            (c for c in candidates if np.max(np.abs(c.nominal.positions - nominal.positions)) < DUPLICATE_TOL), None
+        )
+        if twin is not None:
+            dropped.append(f"order {order}: same reference as order {twin.order}")
+            continue
+        halfspaces = build_halfspaces(problem, nominal.positions, nominal.states if inter_sample else None)
+        if inter_sample:
+            pair_gap, obstacle_slack = nominal_margins(halfspaces, nominal.states, problem.dynamics.dt)
+            if pair_gap < needed or obstacle_slack < 0:
+                dropped.append(f"order {order}: reference inter-sample margins too small")
+                continue
+        candidates.append(ReferenceCandidate(order, nominal, halfspaces))
+    return ReferenceRange(tuple(candidates), tuple(records), tuple(dropped), time.perf_counter() - started)
+
+
+def allocate_in_range(
+    problem: Problem,
+    weights: Weights,
+    reference: ReferenceRange,
+    options: MechanismOptions,
+    cache: SolverCache,
+) -> Allocation:
+    """``y*``: the lowest reported social cost over the range (one joint QP per candidate).
+
+    ``problem``, ``weights`` and ``reference`` describe the same agents (for a pivot: the problem
+    and the range without agent ``i``). The central calls are counted per candidate joint QP plus
+    the final re-solve; the reference solves are scenario data and are not counted.
+    """
+    n, K = problem.n_agents, len(reference.candidates)
+    calls = K + 1
+    timings: dict[str, float] = {}
+    if not K:
+        message = "P6 has no reference candidate: " + "; ".join(reference.dropped)
+        return Allocation(Status.STAGE1_FAILED, message, None, np.full(n, np.nan), central_calls=calls, candidates=0)
+
+    started = time.perf_counter()
+    records, best, best_cost, failures = [], None, np.inf, []
+    for candidate in reference.candidates:
+
+        def solve_joint(backend: str, candidate=candidate):
+            dims = (n, problem.horizon, len(problem.obstacles), problem.dynamics.dt, backend)
+            shape = JointShape(*dims, options.inter_sample_safety, options.qp_max_iter)
+            return cache.joint(shape).solve(
+                problem, weights, candidate.halfspaces, candidate.nominal, options.bounded_mixing, options.tie_break
+            )
+
+        joint = with_ipopt_fallback(options.qp_backend, solve_joint)
+        records.append(joint.record)
+        if not joint.record.success:
+            failures.append(f"order {candidate.order}: joint QP {joint.record.return_status}")
+            continue
+        cost = float(np.sum(costs_of(problem, weights, joint.trajectories)))
+        if cost < best_cost:  # strict: ties go to the earlier candidate
+            best, best_cost = (candidate, joint), cost
+    timings["stage2"] = time.perf_counter() - started
+    if best is None:
+        message = "every P6 joint corridor QP failed (" + "; ".join(failures) + ")"
+        return Allocation(
+            Status.CORRIDOR_FAILED, message, None, np.full(n, np.nan), central_calls=calls,
+            records=tuple(records), timings=timings, candidates=K,
+        )  # fmt: skip
+    candidate, joint = best
+    started = time.perf_counter()
+    final, reported, final_records = solve_in_corridors(
+        "final", problem, weights, candidate.halfspaces, joint.mixing, candidate.nominal, options, cache
+    )
+    timings["final"] = time.perf_counter() - started
+    records.extend(final_records)
+    parts = dict(
+        nominal=candidate.nominal,
+        halfspaces=candidate.halfspaces,
+        mixing=joint.mixing,
+        central_calls=calls,
+        records=tuple(records),
+        timings=timings,
+        stage1_order=candidate.order,
+        candidates=K,
+    )
+    infeasible = [a for a, r in enumerate(final_records) if not r.success]
+    if infeasible:
+        message = (
+            f"final corridor re-solve failed for agent(s) {infeasible} ({final_records[infeasible[0]].return_status})"
+        )
+        return Allocation(Status.FINAL_INFEASIBLE, message, None, np.full(n, np.nan), **parts)
+    message = "; ".join(failures)  # candidates whose joint QP failed (empty when none did)
+    return Allocation(Status.OK, message, final, reported, **parts)
