@@ -24,6 +24,8 @@ import math
 from collections.abc import Iterator, Sequence
 from itertools import islice
 
+import numpy as np
+
 from planners.errors import ValidationError
 from planners.problem import Problem
 
@@ -58,6 +60,17 @@ def rank_permutations(n: int) -> Iterator[Order]:
                     swapped[p], swapped[p + 1] = swapped[p + 1], swapped[p]
                     nxt.add(tuple(swapped))
         level = nxt
+
+
+def realized_order(problem: Problem, positions: np.ndarray) -> Order:
+    """The order in which trajectories ``positions (N, T+1, 2)`` pass the bottleneck point
+    (:func:`planners.initial_guess.bottleneck_point`): by the step of each agent's closest
+    approach to it, ties by index."""
+    from planners.initial_guess import bottleneck_point
+
+    distance = np.linalg.norm(positions - bottleneck_point(problem), axis=-1)
+    closest = np.argmin(distance, axis=1)
+    return tuple(int(a) for a in np.lexsort((np.arange(problem.n_agents), closest)))
 
 
 def orders_by_distance(problem: Problem) -> Iterator[Order]:

@@ -5,9 +5,11 @@
    (:func:`planners.problem.reference_type`; default the paper's nominal ``Q``, ``Qf = Q``, ``R``),
    never with the reports, from order ``k``'s start. Its halfspace library (section 3) with every
    ``mu_ij,t`` free in ``[r_c/d, 1 - r_c/d]`` is candidate ``k``. The range depends on the scenario
-   alone: it is built once per scenario and kept in the :class:`planners.SolverCache`. Candidates
-   whose reference solve fails, or whose reference trajectories repeat an earlier candidate's
-   (every position within :data:`DUPLICATE_TOL`), are left out, again by the scenario alone.
+   alone: it is built once per scenario and kept in the :class:`planners.SolverCache`. Starts
+   whose reference solve fails are left out, and so are references that pass the bottleneck in
+   the same order as another one (:func:`planners.passing_orders.realized_order`): of those only
+   the lowest reference objective stays, at the place of the first. Both depend on the scenario
+   alone, so the range stays report-independent, with one candidate per passing order reached.
 2. *Allocation.* For each candidate, P5's joint convex QP over all trajectories and all ``mu``
    minimizes ``sum_i J_i(theta~_i)``; the candidate with the lowest reported social cost wins
    (ties to the earlier candidate), and every agent re-solves in the winning corridors with
@@ -50,16 +52,13 @@ from planners.halfspaces import Halfspaces, build_halfspaces, nominal_margins
 from planners.initial_guess import initial_guess
 from planners.joint_qp import JointShape
 from planners.options import MechanismOptions
-from planners.passing_orders import Order, candidate_orders
+from planners.passing_orders import Order, candidate_orders, realized_order
 from planners.problem import Problem, reference_type
 from planners.results import SolveRecord, TrajectorySet
 from planners.safety import pairwise_min_distance
 from planners.serialization import problem_to_dict
 from planners.solver_cache import SolverCache
 from planners.status import Status
-
-#: two reference solutions closer than this everywhere (m) are one candidate
-DUPLICATE_TOL = 1e-3
 
 
 @dataclass(frozen=True, eq=False)
@@ -126,20 +125,24 @@ def build_reference_range(problem: Problem, options: MechanismOptions, cache: So
         if pairwise_min_distance(nominal.positions) < needed:
             dropped.append(f"order {order}: reference separation below {needed:.6g} m")
             continue
-        twin = next(
-            (c for c in candidates if np.max(np.abs(c.nominal.positions - nominal.positions)) < DUPLICATE_TOL), None
-        )
-        if twin is not None:
-            dropped.append(f"order {order}: same reference as order {twin.order}")
-            continue
         halfspaces = build_halfspaces(problem, nominal.positions, nominal.states if inter_sample else None)
         if inter_sample:
             pair_gap, obstacle_slack = nominal_margins(halfspaces, nominal.states, problem.dynamics.dt)
             if pair_gap < needed or obstacle_slack < 0:
                 dropped.append(f"order {order}: reference inter-sample margins too small")
                 continue
-        candidates.append(ReferenceCandidate(order, nominal, halfspaces))
-    return ReferenceRange(tuple(candidates), tuple(records), tuple(dropped), time.perf_counter() - started)
+        passed = realized_order(problem, nominal.positions)
+        twin = next((k for k, (_, _, other) in enumerate(candidates) if other == passed), None)
+        entry = (stage1.objective, ReferenceCandidate(order, nominal, halfspaces), passed)
+        if twin is None:
+            candidates.append(entry)
+        elif stage1.objective < candidates[twin][0]:
+            dropped.append(f"order {candidates[twin][1].order}: passes as {passed}, as order {order} does, higher")
+            candidates[twin] = entry
+        else:
+            dropped.append(f"order {order}: passes as {passed}, as order {candidates[twin][1].order} does, higher")
+    kept = tuple(candidate for _, candidate, _ in candidates)
+    return ReferenceRange(kept, tuple(records), tuple(dropped), time.perf_counter() - started)
 
 
 def allocate_in_range(

@@ -27,7 +27,10 @@ SV_COLUMNS = [
     "misreport 95% CI (x1e8)", "paper misreport (x1e8)", "truthful minus P4", "misreport minus P4",
     "ok truthful/misreport",
 ]  # fmt: skip
-DU_COLUMNS = ["variant", "runs", "mean", "median", "frac_negative", "95% CI of mean", "min", "max", "paper mean"]
+DU_COLUMNS = [
+    "variant", "runs", "mean", "median", "frac_negative", "share pays (> 1e-06 |u|)", "95% CI of mean", "min", "max",
+    "paper mean", "mean delta_V",
+]  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -67,6 +70,7 @@ def test_montecarlo_tables(study):
     for _, row in runs.iterrows():
         expected = liar[(row["run"], row["variant"], "truthful")] - liar[(row["run"], row["variant"], "misreport")]
         assert row["delta_u"] == expected
+        assert row["delta_V"] == row["social_valuation_truthful"] - row["social_valuation_misreport"]
     assert (runs.loc[runs["variant"] == "P1", ["transfer_truthful", "transfer_misreport"]] == 0).all().all()
 
     sv = pd.read_csv(out / "social_valuation.csv")
@@ -84,6 +88,9 @@ def test_montecarlo_tables(study):
         assert row["mean"] == pytest.approx(g["delta_u"].mean(), rel=1e-12)
         assert row["median"] == pytest.approx(g["delta_u"].median(), rel=1e-12)
         assert row["frac_negative"] == pytest.approx((g["delta_u"] < 0).mean())
+        pays = g["delta_u"] < -1e-6 * g["utility_truthful"].abs()
+        assert row["share pays (> 1e-06 |u|)"] == pytest.approx(pays.mean())
+        assert row["mean delta_V"] == pytest.approx(g["delta_V"].mean(), rel=1e-12)
     for name in ("social_valuation.md", "delta_u.md", "delta_u_hist.png", "social_valuation.png", "montecarlo.csv"):
         assert (out / name).is_file(), name
     assert not (out / "snapshot").exists()

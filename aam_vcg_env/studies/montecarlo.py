@@ -92,12 +92,15 @@ def run_table(tidy: pd.DataFrame) -> pd.DataFrame:
     wide.columns = [f"{a}_{b}" for a, b in wide.columns]
     table = wide.reset_index().rename(columns={"deviator": "misreporter"})
     table["delta_u"] = table["utility_truthful"] - table["utility_misreport"]
+    # with the others truthful the misreporter's pivot cancels, so Delta u is (up to execution)
+    # the difference of the two allocations' valuations: delta_V shows it beside Delta u
+    table["delta_V"] = table["social_valuation_truthful"] - table["social_valuation_misreport"]
     both_ok = (table["status_truthful"] == "ok") & (table["status_misreport"] == "ok")
-    table.loc[~both_ok, "delta_u"] = np.nan
+    table.loc[~both_ok, ["delta_u", "delta_V"]] = np.nan
     table["ok"] = both_ok
     columns = [
         "run", "seed", "misreporter", "variant", "social_valuation_truthful", "social_valuation_misreport",
-        "utility_truthful", "utility_misreport", "delta_u", "true_cost_truthful", "true_cost_misreport",
+        "utility_truthful", "utility_misreport", "delta_u", "delta_V", "true_cost_truthful", "true_cost_misreport",
         "transfer_truthful", "transfer_misreport", "status_truthful", "status_misreport", "ok",
     ]  # fmt: skip
     table["misreporter"] = table["misreporter"].astype("int64")
@@ -132,10 +135,19 @@ def social_valuation_summary(runs: pd.DataFrame, variants: Sequence[str], seed: 
     return pd.DataFrame(rows), len(common)
 
 
+#: a misreport *pays* when it gains more than this share of the misreporter's truthful |u|
+#: (solver tolerance: QPs at 1e-9, SCP's stopping rule at 1e-7 relative)
+PAY_TOL = 1e-6
+
+
 def delta_u_summary(runs: pd.DataFrame, variants: Sequence[str], seed: int = 0) -> pd.DataFrame:
+    """Per variant: Delta u statistics, ``share_pays`` (``Delta u < -PAY_TOL |u_truth|``) and the
+    mean ``delta_V``."""
     rows = []
     for variant in variants:
-        values = runs.loc[(runs["variant"] == variant) & runs["ok"], "delta_u"].to_numpy(float)
+        chosen = runs[(runs["variant"] == variant) & runs["ok"]]
+        values = chosen["delta_u"].to_numpy(float)
+        scale = np.abs(chosen["utility_truthful"].to_numpy(float))
         low, high = bootstrap_ci(values, seed)
         rows.append(
             {
@@ -144,6 +156,8 @@ def delta_u_summary(runs: pd.DataFrame, variants: Sequence[str], seed: int = 0) 
                 "mean": float(np.mean(values)) if values.size else np.nan,
                 "median": float(np.median(values)) if values.size else np.nan,
                 "frac_negative": float(np.mean(values < 0)) if values.size else np.nan,
+                "share_pays": float(np.mean(values < -PAY_TOL * scale)) if values.size else np.nan,
+                "delta_V_mean": float(np.mean(chosen["delta_V"].to_numpy(float))) if values.size else np.nan,
                 "ci_low": low,
                 "ci_high": high,
                 "min": float(np.min(values)) if values.size else np.nan,
@@ -173,12 +187,14 @@ def _social_valuation_display(summary: pd.DataFrame) -> pd.DataFrame:
 
 
 def _delta_u_display(summary: pd.DataFrame) -> pd.DataFrame:
-    out = summary.loc[:, ["variant", "runs", "mean", "median", "frac_negative"]].copy()
+    out = summary.loc[:, ["variant", "runs", "mean", "median", "frac_negative", "share_pays"]].copy()
+    out = out.rename(columns={"share_pays": f"share pays (> {PAY_TOL:g} |u|)"})
     out["95% CI of mean"] = [
         "-" if np.isnan(lo) else f"[{lo:.4g}, {hi:.4g}]"
         for lo, hi in zip(summary["ci_low"], summary["ci_high"], strict=True)
     ]
     out["min"], out["max"], out["paper mean"] = summary["min"], summary["max"], summary["paper_mean"]
+    out["mean delta_V"] = summary["delta_V_mean"]
     return out
 
 
@@ -230,6 +246,8 @@ def run_montecarlo(
             "max": ",.4g",
             "paper mean": ".3g",
             "frac_negative": ".2f",
+            f"share pays (> {PAY_TOL:g} |u|)": ".2f",
+            "mean delta_V": ",.4g",
         }
         sv_title = (
             f"Average social valuation per variant over {n_common} common ok runs (of {runs}; paper: {PAPER_RUNS})"
@@ -241,9 +259,10 @@ def run_montecarlo(
         )
         du_title = f"Delta u = u(truth) - u(misreport) of the misreporter (lambda = {misreport:g}), {runs} runs"
         du_note = (
-            "Per variant over its runs with both profiles ok; frac_negative is the share of runs where the misreport "
-            "paid; the interval is a 95% BCa bootstrap interval of the mean. "
-            "The paper reports mean Delta u for P1 and P4."
+            "Per variant over its runs with both profiles ok; frac_negative is the share of runs with Delta u < 0, "
+            f"'share pays' the share where the misreport gains more than {PAY_TOL:g} of |u(truth)| (beyond solver "
+            "tolerance); the interval is a 95% BCa bootstrap interval of the mean; delta_V = V(truth) - V(misreport), "
+            "which Delta u equals up to execution when the pivot cancels. The paper reports mean Delta u for P1 and P4."
         )
         study.add_table(save_summary(sv_display, study.out, "social_valuation", sv_title, sv_formats, sv_note))
         study.add_table(save_summary(du_display, study.out, "delta_u", du_title, du_formats, du_note))
