@@ -49,7 +49,7 @@ def run(
         raise ValidationError(
             sorted(unknown)[0], f"unknown option (known: {sorted(MechanismOptions.__dataclass_fields__)})"
         )
-    opts = MechanismOptions(**options)
+    opts = MechanismOptions(**options).for_variant(variant)
     lam = as_report_multipliers(multipliers, problem.n_agents)
     for i, agent in enumerate(problem.agents):
         bound = cost_bound(agent, problem.dynamics, problem.horizon) * float(lam[i].max())

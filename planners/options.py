@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -11,6 +11,11 @@ from planners.errors import ValidationError, finite_number
 from planners.passing_orders import check_orders_setting
 
 VARIANTS = ("P1", "P2", "P3", "P4", "P5", "P6")
+#: ``stage1_orders`` when left at None: P6 pays for its candidates once per scenario (the
+#: reference solves), so it searches 6 orders (every order at N = 3); P1-P5 would pay for every
+#: candidate at every run (5-7x the time on the Monte Carlo draws measured, README), so they keep
+#: the single documented start unless asked
+DEFAULT_STAGE1_ORDERS = {"P6": 6}
 PIVOT_MODES = ("pipeline", "best")
 LOO_GUESSES = ("cold", "allocation")
 STAGE1_SOLVERS = ("ipopt", "scp")
@@ -55,7 +60,8 @@ class MechanismOptions:
             (:mod:`planners.passing_orders`): ``"guess"`` (the single documented start), an integer
             ``K`` (the landing order, then the ``K - 1`` orders nearest to it) or ``"all"``. The
             pipeline runs from each and the lowest reported social cost wins; leave-one-out runs
-            use the induced orders. For P6 it is the set of reference candidates.
+            use the induced orders. For P6 it is the set of reference candidates. ``None``
+            (default): ``6`` for P6, ``"guess"`` for P1-P5 (:data:`DEFAULT_STAGE1_ORDERS`).
     """
 
     bounded_mixing: bool = True
@@ -69,7 +75,7 @@ class MechanismOptions:
     continuous_safety: bool | None = None
     stage1_max_iter: int = 3000
     qp_max_iter: int = 1000
-    stage1_orders: str | int = "guess"
+    stage1_orders: str | int | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.bounded_mixing, bool):
@@ -96,4 +102,12 @@ class MechanismOptions:
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                 raise ValidationError(name, f"must be an integer >= 1, got {value!r}")
             object.__setattr__(self, name, int(value))
-        check_orders_setting(self.stage1_orders)
+        if self.stage1_orders is not None:
+            check_orders_setting(self.stage1_orders)
+
+    def for_variant(self, variant: str) -> MechanismOptions:
+        """These options with ``stage1_orders`` resolved: ``None`` is the variant's default
+        (:data:`DEFAULT_STAGE1_ORDERS`)."""
+        if self.stage1_orders is not None:
+            return self
+        return replace(self, stage1_orders=DEFAULT_STAGE1_ORDERS.get(variant, "guess"))

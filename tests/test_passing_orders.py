@@ -50,7 +50,7 @@ def test_candidate_sets():
     assert len(candidate_orders(scenarios.get("paper-scaling", n_agents=10), 7)) == 7
 
 
-@pytest.mark.parametrize("setting", [0, -1, "some", 2.5, True, None])
+@pytest.mark.parametrize("setting", [0, -1, "some", 2.5, True, "6"])
 def test_bad_settings_name_the_field(setting):
     with pytest.raises(planners.ValidationError) as excinfo:
         planners.run(COMPACT3, [1, 1, 1], "P4", stage1_orders=setting)
