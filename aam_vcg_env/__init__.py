@@ -10,7 +10,8 @@ import pettingzoo
 from aam_vcg_env import scenarios
 from aam_vcg_env.config import default_config
 from aam_vcg_env.env import LandingParallelEnv, env, parallel_env, raw_env
-from aam_vcg_env.single import ReportPolicy, SingleReportEnv
+from aam_vcg_env.policy import ReportPolicy
+from aam_vcg_env.single import SingleReportEnv
 
 LANDING_ID = "aam_vcg_env/Landing-v0"
 SINGLE_REPORT_ID = "aam_vcg_env/SingleReport-v0"

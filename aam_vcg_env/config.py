@@ -2,7 +2,7 @@
 
 Keys (``default_config()``):
 
-``scenario``            ``"paper-nominal"`` (default), any name of :mod:`aam_vcg_env.scenarios`,
+``scenario``            ``"paper-nominal"`` (default), any name of :mod:`planners.scenarios`,
                         a ``.json``/``.yaml`` file, a :class:`planners.Problem`, or
                         ``"paper-montecarlo"`` (a fresh draw at every round from the episode RNG).
 ``n_agents``            agent count for scenario families (``paper-scaling``, ``paper-montecarlo``,
@@ -124,12 +124,8 @@ def _validate(config: dict[str, Any]) -> None:
     options = config["mechanism_options"]
     if not isinstance(options, Mapping):
         raise ValidationError("mechanism_options", "expected a mapping of planners.run options")
-    known = planners.MechanismOptions.__dataclass_fields__
-    unknown_options = sorted(set(options) - set(known))
-    if unknown_options:
-        raise ValidationError(f"mechanism_options.{unknown_options[0]}", f"unknown option (known: {', '.join(known)})")
     try:
-        planners.MechanismOptions(**options)
+        planners.MechanismOptions.from_mapping(options)
     except ValidationError as exc:
         raise ValidationError(f"mechanism_options.{exc.field}", exc.reason) from None
     size = config["outcome_cache_size"]

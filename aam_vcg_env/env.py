@@ -29,8 +29,8 @@ from aam_vcg_env.actions import ActionCodec
 from aam_vcg_env.config import make_config
 from aam_vcg_env.generators import ScenarioGenerator, make_generator
 from aam_vcg_env.outcome_cache import OutcomeCache
+from aam_vcg_env.rendering.tables import outcome_summary, outcome_table
 from aam_vcg_env.rewards import RewardFunction, make_reward, utility_scale
-from aam_vcg_env.tables import outcome_summary, outcome_table
 
 TYPE_SIZE = 36  # Q (16) + Qf (16) + R (4)
 PUBLIC_SIZE = 9  # x0 (4) + goal (4) + landing time (1)
@@ -63,7 +63,7 @@ class LandingParallelEnv(ParallelEnv):
         self.config = make_config(config)
         cfg = self.config
         self.render_mode = cfg["render_mode"]
-        self._viewer = None  # aam_vcg_env.viewer.Viewer, created on the first rgb_array render
+        self._viewer = None  # aam_vcg_env.rendering.frames.Viewer, created on the first rgb_array render
         self.generator = generator if generator is not None else make_generator(cfg["scenario"], cfg["n_agents"])
         self.reward_fn = reward_fn if reward_fn is not None else make_reward(cfg["reward_mode"], cfg["failure_utility"])
         self.variant = cfg["variant"]
@@ -212,7 +212,7 @@ class LandingParallelEnv(ParallelEnv):
             return None
         if self.render_mode == "rgb_array":
             if self._viewer is None:  # created lazily: matplotlib is only imported when frames are asked for
-                from aam_vcg_env.viewer import Viewer
+                from aam_vcg_env.rendering.frames import Viewer
 
                 self._viewer = Viewer()
             return self._viewer.frame(self.problem, self.last_outcome)

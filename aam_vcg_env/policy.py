@@ -1,4 +1,5 @@
-"""The report-policy protocol shared by scripted, searched and learned policies."""
+"""The report-policy protocol: what the environment accepts as an opponent (agents implement it;
+the env never imports agents)."""
 
 from __future__ import annotations
 

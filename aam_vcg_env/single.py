@@ -15,7 +15,7 @@ import gymnasium as gym
 import numpy as np
 
 from aam_vcg_env.env import LandingParallelEnv
-from agents.base import ReportPolicy
+from aam_vcg_env.policy import ReportPolicy
 from planners import ValidationError
 
 

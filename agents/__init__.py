@@ -4,7 +4,7 @@ Every policy has ``act(observation) -> action`` (:class:`ReportPolicy`), so any 
 an opponent in :class:`aam_vcg_env.SingleReportEnv` or an agent in the parallel environment.
 """
 
-from agents.base import ReportPolicy
+from aam_vcg_env.policy import ReportPolicy
 from agents.best_response import BestResponse, BestResponseResult, search_best_response
 from agents.learned import SB3Policy
 from agents.scripted import Constant, RandomMultiplier, Truthful

@@ -37,6 +37,7 @@ from planners.bounds import trajectory_bounds
 from planners.cost import trajectory_cost
 from planners.halfspaces import Halfspaces
 from planners.layout import TrajectoryLayout
+from planners.options import QP_BACKENDS
 from planners.problem import AgentSpec, Dynamics
 from planners.results import AgentPlan, SolveRecord
 from planners.symbolic import (
@@ -49,7 +50,6 @@ from planners.symbolic import (
     weight_symbols_flat,
 )
 
-QP_BACKENDS = ("piqp", "ipopt")
 _IPOPT_QP_OPTIONS = {
     "ipopt.print_level": 0,
     "ipopt.sb": "yes",

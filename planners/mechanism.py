@@ -8,7 +8,7 @@ import numpy as np
 
 from planners.allocation import Allocation, allocate, costs_of, solve_in_corridors
 from planners.errors import ValidationError
-from planners.options import VARIANTS, MechanismOptions
+from planners.options import MechanismOptions, check_variant
 from planners.outcome import Outcome
 from planners.problem import COST_LIMIT, Problem, as_report_multipliers, cost_bound, reported_weights
 from planners.results import TrajectorySet
@@ -41,14 +41,8 @@ def run(
     """
     if not isinstance(problem, Problem):
         raise ValidationError("problem", f"expected a planners.Problem, got {type(problem).__name__}")
-    if variant not in VARIANTS:
-        raise ValidationError("variant", f"expected one of {VARIANTS}, got {variant!r}")
-    unknown = set(options) - set(MechanismOptions.__dataclass_fields__)
-    if unknown:
-        raise ValidationError(
-            sorted(unknown)[0], f"unknown option (known: {sorted(MechanismOptions.__dataclass_fields__)})"
-        )
-    opts = MechanismOptions(**options)
+    check_variant(variant)
+    opts = MechanismOptions.from_mapping(options)
     lam = as_report_multipliers(multipliers, problem.n_agents)
     for i, agent in enumerate(problem.agents):
         bound = cost_bound(agent, problem.dynamics, problem.horizon) * float(lam[i].max())

@@ -1,18 +1,46 @@
-"""Mechanism options, validated up front."""
+"""Mechanism options, validated up front: the one typed definition that :func:`planners.run`, the
+studies, the environment config and the command line (its mechanism flags) all read.
+
+A choice is a ``Literal`` type (its values: :func:`choices`); a new option is one field here.
+"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, fields
+from functools import cache
+from typing import Any, Literal, get_args, get_type_hints
 
 import numpy as np
 
-from planners.corridor_qp import QP_BACKENDS
 from planners.errors import ValidationError, finite_number
 
-VARIANTS = ("P1", "P2", "P3", "P4", "P5")
-PIVOT_MODES = ("pipeline", "best")
-LOO_GUESSES = ("cold", "allocation")
-STAGE1_SOLVERS = ("ipopt", "scp")
+Variant = Literal["P1", "P2", "P3", "P4", "P5"]
+PivotMode = Literal["pipeline", "best"]
+LooGuess = Literal["cold", "allocation"]
+QpBackend = Literal["piqp", "ipopt"]
+Stage1Solver = Literal["ipopt", "scp"]
+
+VARIANTS: tuple[str, ...] = get_args(Variant)
+PIVOT_MODES: tuple[str, ...] = get_args(PivotMode)
+LOO_GUESSES: tuple[str, ...] = get_args(LooGuess)
+QP_BACKENDS: tuple[str, ...] = get_args(QpBackend)
+STAGE1_SOLVERS: tuple[str, ...] = get_args(Stage1Solver)
+
+
+def check_variant(variant: Any, field: str = "variant") -> str:
+    """``variant`` if it is one of :data:`VARIANTS`; a :class:`ValidationError` naming ``field`` otherwise."""
+    if variant not in VARIANTS:
+        raise ValidationError(field, f"expected one of {VARIANTS}, got {variant!r}")
+    return variant
+
+
+def check_variants(variants: Iterable[Any], field: str = "variants") -> list[str]:
+    """A non-empty list of variants without repeats (order kept), each checked by :func:`check_variant`."""
+    values = list(dict.fromkeys(variants))
+    if not values:
+        raise ValidationError(field, "empty list")
+    return [check_variant(v, field) for v in values]
 
 
 @dataclass(frozen=True)
@@ -53,11 +81,11 @@ class MechanismOptions:
     """
 
     bounded_mixing: bool = True
-    pivot: str = "pipeline"
-    loo_guess: str = "cold"
-    qp_backend: str = "piqp"
+    pivot: PivotMode = "pipeline"
+    loo_guess: LooGuess = "cold"
+    qp_backend: QpBackend = "piqp"
     tie_break: float = 1e-6
-    stage1_solver: str = "scp"
+    stage1_solver: Stage1Solver = "scp"
     workers: int = 1
     inter_sample_safety: bool = False
     continuous_safety: bool | None = None
@@ -67,14 +95,9 @@ class MechanismOptions:
     def __post_init__(self) -> None:
         if not isinstance(self.bounded_mixing, bool):
             raise ValidationError("bounded_mixing", f"must be True or False, got {self.bounded_mixing!r}")
-        if self.pivot not in PIVOT_MODES:
-            raise ValidationError("pivot", f"expected one of {PIVOT_MODES}, got {self.pivot!r}")
-        if self.loo_guess not in LOO_GUESSES:
-            raise ValidationError("loo_guess", f"expected one of {LOO_GUESSES}, got {self.loo_guess!r}")
-        if self.qp_backend not in QP_BACKENDS:
-            raise ValidationError("qp_backend", f"expected one of {QP_BACKENDS}, got {self.qp_backend!r}")
-        if self.stage1_solver not in STAGE1_SOLVERS:
-            raise ValidationError("stage1_solver", f"expected one of {STAGE1_SOLVERS}, got {self.stage1_solver!r}")
+        for name, allowed in choices().items():
+            if getattr(self, name) not in allowed:
+                raise ValidationError(name, f"expected one of {allowed}, got {getattr(self, name)!r}")
         if isinstance(self.workers, bool) or not isinstance(self.workers, int) or self.workers < 1:
             raise ValidationError("workers", f"must be an integer >= 1, got {self.workers!r}")
         object.__setattr__(self, "tie_break", finite_number(self.tie_break, "tie_break", minimum=0.0))
@@ -89,3 +112,24 @@ class MechanismOptions:
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                 raise ValidationError(name, f"must be an integer >= 1, got {value!r}")
             object.__setattr__(self, name, int(value))
+
+    @classmethod
+    def from_mapping(cls, options: Mapping[str, Any] | None) -> MechanismOptions:
+        """The options of a mapping of field names; an unknown name is a :class:`ValidationError` naming it."""
+        options = dict(options or {})
+        known = sorted(f.name for f in fields(cls))
+        unknown = sorted(set(options) - set(known))
+        if unknown:
+            raise ValidationError(unknown[0], f"unknown option (known: {known})")
+        return cls(**options)
+
+
+@cache
+def choices() -> dict[str, tuple[str, ...]]:
+    """``{field: allowed values}`` of every ``Literal`` field of :class:`MechanismOptions`, in field order."""
+    hints = get_type_hints(MechanismOptions)
+    return {f.name: get_args(hints[f.name]) for f in fields(MechanismOptions) if _is_literal(hints[f.name])}
+
+
+def _is_literal(hint: Any) -> bool:
+    return getattr(hint, "__origin__", None) is Literal

@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 import planners
-from aam_vcg_env import scenarios
+from planners import scenarios
 
 #: Monte Carlo seeds run in the default suite (all variants of these are in the slow sweep too)
 DEFAULT_MC_SEEDS = (0, 1)
@@ -137,10 +137,9 @@ def quadratic_cost(states, controls, goal, Q, Qf, R) -> float:
 
 
 def montecarlo_case(seed: int) -> tuple[planners.Problem, list[float], int]:
-    """The Monte Carlo protocol for one seed: a sampled scenario, then its misreporter (x100)."""
-    rng = np.random.default_rng(seed)
-    problem = scenarios.sample(rng)
-    liar = scenarios.sample_misreporter(rng)
+    """The Monte Carlo protocol for one seed (:func:`planners.scenarios.montecarlo_case`) with the
+    misreporter's report profile (x100): ``(problem, multipliers, misreporter)``."""
+    problem, liar = scenarios.montecarlo_case(seed)
     lam = [1.0] * problem.n_agents
     lam[liar] = scenarios.NOMINAL_MISREPORT
     return problem, lam, liar

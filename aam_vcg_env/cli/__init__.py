@@ -23,8 +23,10 @@ from pathlib import Path
 import numpy as np
 
 import planners
-from aam_vcg_env import scenarios
-from aam_vcg_env.tables import outcome_summary, outcome_table
+from aam_vcg_env.cli.mechanism_flags import add_mechanism_flags, mechanism_options
+from aam_vcg_env.rendering.tables import outcome_summary, outcome_table
+from planners import scenarios
+from planners.options import STAGE1_SOLVERS
 
 DEFAULT_RESULTS = Path("results")
 
@@ -53,14 +55,7 @@ def _run(args: argparse.Namespace) -> int:
         multipliers = scenarios.nominal_multipliers(problem.n_agents)
     else:
         multipliers = parse_multipliers(args.multipliers)
-    outcome = planners.run(
-        problem,
-        multipliers,
-        args.variant,
-        pivot=args.pivot,
-        bounded_mixing=not args.unbounded_mixing,
-        qp_backend=args.qp_backend,
-    )
+    outcome = planners.run(problem, multipliers, args.variant, **mechanism_options(args))
     print(outcome_table(outcome))
     print(outcome_summary(outcome))
     defaults = args.json is None and args.plots is None
@@ -70,7 +65,7 @@ def _run(args: argparse.Namespace) -> int:
         outcome.save_json(json_path)
         print(f"outcome JSON: {json_path}")
     if plots_dir is not None:
-        from aam_vcg_env.render import save_outcome_figures
+        from aam_vcg_env.rendering.figures import save_outcome_figures
 
         for path in save_outcome_figures(outcome, plots_dir, agent=args.corridor_agent):
             print(f"figure: {path}")
@@ -89,8 +84,8 @@ def parse_int_list(text: str, field: str) -> list[int]:
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from aam_vcg_env.benchmark import report_json, run_benchmark
-    from aam_vcg_env.tables import bench_table
+    from aam_vcg_env.rendering.tables import bench_table
+    from aam_vcg_env.studies.bench import report_json, run_benchmark
 
     agents = parse_int_list(args.agents, "agents")
     if any(n < 2 for n in agents):
@@ -118,9 +113,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--agents", type=int, default=None, help="number of agents (paper-scaling, paper-montecarlo)")
     run.add_argument("--variant", default="P4", choices=planners.VARIANTS)
     run.add_argument("--multipliers", default=None, help="report multipliers, e.g. 1,1,100 (default: the paper's)")
-    run.add_argument("--pivot", default="pipeline", choices=("pipeline", "best"))
-    run.add_argument("--unbounded-mixing", action="store_true", help="the paper's mu in [0, 1] (may be infeasible)")
-    run.add_argument("--qp-backend", default="piqp", choices=("piqp", "ipopt"))
+    add_mechanism_flags(run.add_argument_group("mechanism options"))
     run.add_argument("--corridor-agent", type=int, default=None, help="agent whose corridor is drawn")
     run.add_argument("--json", default=None, help="write the outcome JSON here")
     run.add_argument("--plots", default=None, help="write the figures into this folder")
@@ -129,13 +122,13 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="time the P4 mechanism per agent count next to a straightforward baseline")
     bench.add_argument("--agents", default="3,5", help="agent counts, e.g. 2,3,4,5,6,7,8,9,10 (default 3,5)")
     bench.add_argument("--repeats", type=int, default=3, help="timed runs per agent count (median)")
-    bench.add_argument("--stage1-solver", default="scp", choices=("scp", "ipopt"), help="Stage-1 solver timed")
+    bench.add_argument("--stage1-solver", default="scp", choices=STAGE1_SOLVERS, help="Stage-1 solver timed")
     bench.add_argument("--workers", type=int, default=1, help="processes for the leave-one-out pipelines")
     bench.add_argument("--no-baseline", action="store_true", help="skip the Opti baseline (slow for large N)")
     bench.add_argument("--json", default=None, help="write the benchmark JSON here")
     bench.set_defaults(handler=_bench)
 
-    from aam_vcg_env.studies.cli import add_study_commands
+    from aam_vcg_env.cli.studies import add_study_commands
 
     add_study_commands(sub)
     return parser

@@ -1,6 +1,6 @@
 """The study subcommands of ``aam-vcg``: ``sweep``, ``montecarlo``, ``probe``, ``report``.
 
-:func:`add_study_commands` adds them to the ``aam-vcg`` parser (:mod:`aam_vcg_env.cli`). Every
+:func:`add_study_commands` adds them to the ``aam-vcg`` parser (:mod:`aam_vcg_env.cli`, one parser). Every
 study writes into ``--out DIR`` (default ``results/<study>``) and resumes from the store there;
 bad input raises :class:`planners.ValidationError` (one line on stderr, exit status 2).
 """
@@ -12,21 +12,15 @@ import sys
 from pathlib import Path
 
 import planners
+from aam_vcg_env.cli.mechanism_flags import add_mechanism_flags, mechanism_options
 from aam_vcg_env.studies.common import StudySettings
+from planners.options import check_variants
 
 DEFAULT_RESULTS = Path("results")
 
 
 def _variants(text: str) -> list[str]:
-    values = [v.strip().upper() for v in text.split(",") if v.strip()]
-    if not values:
-        raise planners.ValidationError("variants", "empty list")
-    for v in values:
-        if v not in planners.VARIANTS:
-            raise planners.ValidationError(
-                "variants", f"unknown variant {v!r} (expected {', '.join(planners.VARIANTS)})"
-            )
-    return list(dict.fromkeys(values))
+    return check_variants(v.strip().upper() for v in text.split(",") if v.strip())
 
 
 def _numbers(text: str, field: str) -> list[float]:
@@ -37,9 +31,7 @@ def _numbers(text: str, field: str) -> list[float]:
 
 
 def _settings(args: argparse.Namespace, study: str) -> StudySettings:
-    options = {"pivot": args.pivot, "bounded_mixing": not args.unbounded_mixing, "qp_backend": args.qp_backend}
-    if args.stage1_solver is not None:
-        options["stage1_solver"] = args.stage1_solver
+    options = mechanism_options(args)
     if args.workers is not None and args.workers < 1:
         raise planners.ValidationError("workers", f"must be >= 1, got {args.workers}")
     return StudySettings(
@@ -63,11 +55,7 @@ def _common(parser: argparse.ArgumentParser, study: str) -> None:
     group.add_argument("--quiet", action="store_true", help="no progress bar and no tables (for logs)")
     group.add_argument("--csv", action="store_true", help="also write the tidy tables as CSV")
     group.add_argument("--no-figures", action="store_true", help="skip the figures")
-    mech = parser.add_argument_group("mechanism options")
-    mech.add_argument("--pivot", default="pipeline", choices=("pipeline", "best"))
-    mech.add_argument("--unbounded-mixing", action="store_true", help="the paper's mu in [0, 1]")
-    mech.add_argument("--qp-backend", default="piqp", choices=("piqp", "ipopt"))
-    mech.add_argument("--stage1-solver", default=None, choices=("ipopt", "scp"), help="(default: the planner's)")
+    add_mechanism_flags(parser.add_argument_group("mechanism options"))
 
 
 def _sweep(args: argparse.Namespace) -> int:

@@ -10,7 +10,7 @@ figure state, so rendering is safe in threads, worker processes and on machines 
 - :func:`plot_mixing`: the reconciled split ``mu*_ij(t)`` of every pair (the paper's Fig. 4).
 - :func:`save_outcome_figures`: the three figures as PNG files.
 
-The environment's ``rgb_array`` frames live in :mod:`aam_vcg_env.viewer`.
+The environment's ``rgb_array`` frames live in :mod:`aam_vcg_env.rendering.frames`.
 
 A corridor ``{p : A_k p <= b_k}`` constrains the agent's *centre*: its pairwise rows are already
 shifted by the corridor radius ``r_c`` and its obstacle rows are tangent to the walls inflated by

@@ -1,4 +1,4 @@
-"""Figures of the studies (matplotlib Figure + Agg canvas, no pyplot, like :mod:`aam_vcg_env.render`).
+"""Figures of the studies (matplotlib Figure + Agg canvas, no pyplot, like :mod:`aam_vcg_env.rendering.figures`).
 
 - :func:`sweep_figure`: utility, utility gain, true cost and transfer of the swept agent vs its
   multiplier, one line per variant, the truthful point marked;
@@ -8,8 +8,8 @@
 - :func:`probe_curves_figure` and :func:`best_response_figure`: the probe's utility curves and
   the distribution of best-response multipliers;
 - :func:`save_snapshot`: the corridor/trajectory figures of one run
-  (:func:`aam_vcg_env.render.save_outcome_figures`) and an animated GIF of its allocation from
-  the environment's frames (:class:`aam_vcg_env.viewer.FrameRenderer`).
+  (:func:`aam_vcg_env.rendering.figures.save_outcome_figures`) and an animated GIF of its allocation from
+  the environment's frames (:class:`aam_vcg_env.rendering.frames.FrameRenderer`).
 
 Agents are numbered from 1 in labels, as in the paper.
 """
@@ -26,7 +26,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from aam_vcg_env.render import agent_color
+from aam_vcg_env.rendering.figures import agent_color
 from planners.outcome import Outcome
 
 VARIANT_COLORS = {"P1": "tab:red", "P2": "tab:orange", "P3": "tab:green", "P4": "tab:blue", "P5": "tab:purple"}
@@ -225,7 +225,7 @@ def save_gif(
     """An animated GIF of the allocation: ``frames`` steps from 0 to the last landing step."""
     from PIL import Image
 
-    from aam_vcg_env.viewer import FrameRenderer
+    from aam_vcg_env.rendering.frames import FrameRenderer
 
     renderer = FrameRenderer(outcome.problem, outcome, width=width, height=height)
     last = min(outcome.problem.horizon, max(a.landing_step for a in outcome.problem.agents) + 5)
@@ -245,7 +245,7 @@ def save_gif(
 
 def save_snapshot(outcome: Outcome, directory: str | Path, gif: bool = True, agent: int | None = None) -> list[Path]:
     """Trajectory, corridor and mixing figures of ``outcome`` in ``directory``, and ``allocation.gif``."""
-    from aam_vcg_env.render import save_outcome_figures
+    from aam_vcg_env.rendering.figures import save_outcome_figures
 
     directory = Path(directory)
     paths = save_outcome_figures(outcome, directory, agent=agent)

@@ -135,7 +135,7 @@ class Study:
         The mechanism runs again in this process only when the figures of this task are missing
         (``snapshot/snapshot.json`` names the task), so a re-run of a finished study does no solver work.
         """
-        from aam_vcg_env.studies import figures
+        from aam_vcg_env.rendering import study_figures as figures
 
         directory = self.out / "snapshot"
         marker = directory / "snapshot.json"

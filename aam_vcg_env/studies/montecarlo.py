@@ -1,8 +1,8 @@
 """``aam-vcg montecarlo``: the paper's Monte Carlo protocol (DESIGN section 4, the paper's Sec. V-C).
 
 Run ``r`` (``r = 0 .. runs-1``) uses the seed ``s = seed + r``: ``rng = default_rng(s)`` draws a
-scenario (:func:`aam_vcg_env.scenarios.sample`) and then a misreporter
-(:func:`~aam_vcg_env.scenarios.sample_misreporter`), who reports ``lambda = 100`` times its
+scenario (:func:`planners.scenarios.sample`) and then a misreporter
+(:func:`~planners.scenarios.sample_misreporter`), who reports ``lambda = 100`` times its
 weights. Every variant evaluates the truthful and the misreport profile. The summaries use the
 runs with status ``ok``:
 
@@ -31,11 +31,12 @@ import pandas as pd
 from scipy import stats
 
 import planners
-from aam_vcg_env import scenarios
-from aam_vcg_env.studies import figures
+from aam_vcg_env.rendering import study_figures as figures
 from aam_vcg_env.studies.common import Study, StudyResult, StudySettings
 from aam_vcg_env.studies.tables import console_table, save_summary, tidy_table, write_table
 from aam_vcg_env.studies.tasks import MONTECARLO, Task, montecarlo_case
+from planners import scenarios
+from planners.options import check_variant
 
 #: the paper's Table II: average social valuation (x 1e8) over its 70 runs, truthful / misreport
 PAPER_SOCIAL_VALUATION = {"P2": (-3.30854, -3.3431), "P3": (-3.30907, -3.34105), "P4": (-3.30782, -3.33867)}
@@ -196,8 +197,7 @@ def run_montecarlo(
     if runs < 1:
         raise planners.ValidationError("runs", f"must be >= 1, got {runs}")
     for v in variants:
-        if v not in planners.VARIANTS:
-            raise planners.ValidationError("variants", f"unknown variant {v!r} (expected {planners.VARIANTS})")
+        check_variant(v, "variants")
     if not (np.isfinite(misreport) and misreport > 0):
         raise planners.ValidationError("misreport", f"must be a positive number, got {misreport}")
     if snapshot_run is not None and not 0 <= snapshot_run < runs:

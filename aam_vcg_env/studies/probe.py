@@ -2,7 +2,7 @@
 
 For each scenario, variant and agent ``i``, with the others truthful, the best-response
 multiplier ``lambda_i^BR`` is searched over ``[lambda_min, lambda_max]`` by
-:func:`agents.best_response.search_best_response` (a log grid, then a bounded Brent refinement
+:func:`aam_vcg_env.studies.search.search_best_response` (a log grid, then a bounded Brent refinement
 in ``log10 lambda``), and the regret is ``max(0, u_i(lambda^BR) - u_i(1))``, absolute and relative
 to ``|u_i(1)|``. A misreport *pays* when the relative regret exceeds ``pay_tol`` (default
 ``1e-6``, above the solvers' tolerance noise). A failed run counts as the environment's failure
@@ -31,13 +31,14 @@ import numpy as np
 import pandas as pd
 
 import planners
+from aam_vcg_env.rendering import study_figures as figures
 from aam_vcg_env.rewards import USABLE_STATUSES, utility_scale
-from aam_vcg_env.studies import figures
 from aam_vcg_env.studies.common import Study, StudyResult, StudySettings
 from aam_vcg_env.studies.executors import default_workers
+from aam_vcg_env.studies.search import BestResponseResult, search_best_response
 from aam_vcg_env.studies.tables import console_table, save_summary, tidy_table, write_table
 from aam_vcg_env.studies.tasks import MONTECARLO, Task, build_problem, scenario_spec
-from agents.best_response import BestResponseResult, search_best_response
+from planners.options import check_variant
 
 _USABLE = tuple(s.value for s in USABLE_STATUSES)
 #: BR multiplier classes of the distribution table (in log10 lambda)
@@ -78,8 +79,7 @@ def run_probe(
 ) -> StudyResult:
     """Run (or resume) the probe; tables ``probe`` (tidy), ``regret``, ``summary``, ``distribution``."""
     for v in variants:
-        if v not in planners.VARIANTS:
-            raise planners.ValidationError("variants", f"unknown variant {v!r} (expected {planners.VARIANTS})")
+        check_variant(v, "variants")
     lo, hi = (float(v) for v in multiplier_range)
     if not (0 < lo <= 1.0 <= hi):
         raise planners.ValidationError("range", f"need 0 < lambda_min <= 1 <= lambda_max, got {multiplier_range}")

@@ -22,10 +22,11 @@ import numpy as np
 import pandas as pd
 
 import planners
-from aam_vcg_env.studies import figures
+from aam_vcg_env.rendering import study_figures as figures
 from aam_vcg_env.studies.common import Study, StudyResult, StudySettings
 from aam_vcg_env.studies.tables import console_table, save_summary, tidy_table, write_table
 from aam_vcg_env.studies.tasks import MONTECARLO, Task, build_problem, scenario_spec
+from planners.options import check_variant
 
 DEFAULT_GRID = "logspace(-2,2,9)"
 _LOGSPACE = re.compile(r"^\s*logspace\s*\(\s*([-+0-9.eE]+)\s*,\s*([-+0-9.eE]+)\s*,\s*(\d+)\s*\)\s*$", re.IGNORECASE)
@@ -84,8 +85,7 @@ def run_sweep(
 ) -> StudyResult:
     """Run (or resume) a sweep; returns the tidy table (``"sweep"``) and the agent table (``"agent"``)."""
     for v in variants:
-        if v not in planners.VARIANTS:
-            raise planners.ValidationError("variants", f"unknown variant {v!r} (expected {planners.VARIANTS})")
+        check_variant(v, "variants")
     spec = scenario_spec(scenario, n_agents)
     if spec["name"] == MONTECARLO and seed is None:
         seed = 0

@@ -6,10 +6,10 @@ have the same key whichever study built them (the truthful profile of a sweep an
 the same scenario are one task), and the key changes when any input changes:
 
 - the **scenario spec** names a scenario (``{"name": "compact", "n_agents": 2}``, with the
-  keyword arguments of :func:`aam_vcg_env.scenarios.get`), or embeds a whole problem
+  keyword arguments of :func:`planners.scenarios.get`), or embeds a whole problem
   (``{"problem": {...}}``, the outcome JSON's ``scenario`` block) for scenario files;
   ``paper-montecarlo`` draws its scenario from ``seed`` (the Monte Carlo protocol of
-  :func:`montecarlo_case`);
+  :func:`planners.scenarios.montecarlo_case`);
 - the **report profile** is one multiplier per agent (a number, or ``[lambda_Q, lambda_R]``);
 - **options** are the :class:`planners.MechanismOptions` that differ from the defaults
   (``workers`` is dropped: it does not change the numbers).
@@ -36,7 +36,9 @@ from typing import Any
 import numpy as np
 
 import planners
-from aam_vcg_env import scenarios
+from planners import scenarios
+from planners.options import check_variant
+from planners.scenarios import montecarlo_case
 
 #: the scenario name whose problem is drawn from the task's seed
 MONTECARLO = "paper-montecarlo"
@@ -44,8 +46,6 @@ MONTECARLO = "paper-montecarlo"
 ERROR_STATUS = "error"
 #: per-agent numbers of a task result, in the order of the tidy tables
 AGENT_FIELDS = ("true_cost", "reported_cost", "pivot_cost", "transfer", "utility")
-#: run-level numbers of a task result
-RUN_FIELDS = ("social_valuation", "min_separation", "min_obstacle_clearance", "safe", "central_calls", "status")
 
 _DEFAULT_OPTIONS = {f.name: f.default for f in dataclasses.fields(planners.MechanismOptions)}
 _IGNORED_OPTIONS = ("workers",)
@@ -63,10 +63,7 @@ def normalize_options(options: Mapping[str, Any] | None) -> dict[str, Any]:
     ``{}`` and ``{"pivot": "pipeline"}`` normalize to the same ``{}``.
     """
     options = dict(options or {})
-    unknown = sorted(set(options) - set(_DEFAULT_OPTIONS))
-    if unknown:
-        raise planners.ValidationError("options", f"unknown mechanism option(s) {unknown}")
-    checked = dataclasses.asdict(planners.MechanismOptions(**options))
+    checked = dataclasses.asdict(planners.MechanismOptions.from_mapping(options))
     return {
         k: v
         for k, v in sorted(checked.items())
@@ -101,7 +98,7 @@ def scenario_spec(name: str, n_agents: int | None = None) -> dict[str, Any]:
 
     A file is read once and embedded, so the task does not depend on the file staying there.
     """
-    if name in scenarios.names() or (name.startswith("paper-scaling-") and name.rsplit("-", 1)[1].isdigit()):
+    if scenarios.is_named(name):
         spec: dict[str, Any] = {"name": name}
         if n_agents is not None:
             spec["n_agents"] = int(n_agents)
@@ -120,14 +117,6 @@ def build_problem(spec: Mapping[str, Any], seed: int | None = None) -> planners.
             raise planners.ValidationError("seed", "a paper-montecarlo task needs a seed")
         return montecarlo_case(int(seed), kwargs.get("n_agents", 3))[0]
     return scenarios.get(spec["name"], **kwargs)
-
-
-def montecarlo_case(seed: int, n_agents: int = 3) -> tuple[planners.Problem, int]:
-    """The Monte Carlo protocol for ``seed``: ``rng = default_rng(seed)``, then the scenario
-    (:func:`scenarios.sample`), then the misreporter (:func:`scenarios.sample_misreporter`)."""
-    rng = np.random.default_rng(seed)
-    problem = scenarios.sample(rng, n_agents=n_agents)
-    return problem, scenarios.sample_misreporter(rng, n_agents)
 
 
 @dataclass(frozen=True)
@@ -149,8 +138,7 @@ class Task:
         options: Mapping[str, Any] | None = None,
         seed: int | None = None,
     ) -> Task:
-        if variant not in planners.VARIANTS:
-            raise planners.ValidationError("variant", f"expected one of {planners.VARIANTS}, got {variant!r}")
+        check_variant(variant)
         lam = normalize_multipliers(multipliers)
         return cls(
             scenario=normalize_scenario(scenario),

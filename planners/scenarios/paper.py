@@ -1,8 +1,4 @@
-"""Scenarios: the paper's nominal case, its Monte Carlo sampler, an N-agent scaling family, files.
-
-``get(name, **kw)`` builds a :class:`planners.Problem` by name; ``sample(rng, ...)`` draws one
-Monte Carlo scenario; ``load(path)`` / ``save(problem, path)`` read and write scenario files
-(JSON, or YAML by extension) with the fields of the outcome JSON's ``scenario`` block.
+"""The paper's scenarios: the nominal case, its Monte Carlo sampler and the N-agent scaling family.
 
 Numbers the paper gives are used exactly; the rest are documented assumptions:
 
@@ -16,14 +12,10 @@ Numbers the paper gives are used exactly; the rest are documented assumptions:
 
 from __future__ import annotations
 
-import json
-from collections.abc import Callable
-from pathlib import Path
-
 import numpy as np
 
-from planners import AgentSpec, Dynamics, Obstacle, Problem, ValidationError
-from planners.serialization import problem_from_dict, problem_to_dict
+from planners.errors import ValidationError
+from planners.problem import AgentSpec, Dynamics, Obstacle, Problem
 
 NOMINAL_Q = np.diag([22.5, 22.5, 60.0, 60.0])
 NOMINAL_R = np.eye(2)
@@ -125,95 +117,9 @@ def sample_misreporter(rng: np.random.Generator, n_agents: int = 3) -> int:
     return int(rng.integers(n_agents))
 
 
-def compact(n_agents: int = 2) -> Problem:
-    """A small, fast scenario for tests and quick experiments (not from the paper).
-
-    A 12 m approach through a tunnel of two 2 m disc walls at ``(0, +-2.5)`` (opening half
-    width 0.5 m), starts at ``x = 6`` and goals at ``x = -6`` with ``y`` spaced 1.2 m apart and
-    reversed, landing steps ``30 + 5 (N - 1 - i)``, nominal weights. A full P4 run of the
-    two-agent case takes a fraction of a second.
-    """
-    if not isinstance(n_agents, (int, np.integer)) or n_agents < 1:
-        raise ValidationError("n_agents", f"must be an integer >= 1, got {n_agents!r}")
-    ys = 1.2 * ((n_agents - 1) / 2 - np.arange(n_agents))
-    agents = tuple(
-        AgentSpec(
-            x0=[6.0, ys[i], 0.0, 0.0],
-            goal=[-6.0, -ys[i], 0.0, 0.0],
-            landing_step=30 + 5 * (n_agents - 1 - i),
-            Q=NOMINAL_Q,
-            Qf=NOMINAL_Q,
-            R=NOMINAL_R,
-        )
-        for i in range(n_agents)
-    )
-    walls = (Obstacle(center=(0.0, 2.5), radius=2.0), Obstacle(center=(0.0, -2.5), radius=2.0))
-    return Problem(
-        agents=agents, dynamics=PAPER_DYNAMICS, radius=PAPER_RADIUS, obstacles=walls, name=f"compact-{n_agents}"
-    )
-
-
-def _montecarlo(seed: int = 0, n_agents: int = 3) -> Problem:
-    return sample(np.random.default_rng(seed), n_agents=n_agents)
-
-
-SCENARIOS: dict[str, Callable[..., Problem]] = {
-    "paper-nominal": paper_nominal,
-    "paper-montecarlo": _montecarlo,
-    "paper-scaling": paper_scaling,
-    "compact": compact,
-}
-
-
-def names() -> tuple[str, ...]:
-    return tuple(SCENARIOS)
-
-
-def get(name: str, **kwargs) -> Problem:
-    """A scenario by name: ``paper-nominal``; ``paper-montecarlo`` (``seed``, ``n_agents``);
-    ``paper-scaling`` (``n_agents``), also written ``paper-scaling-5``; or a scenario file path.
-    """
-    if name in SCENARIOS:
-        return SCENARIOS[name](**kwargs)
-    if name.startswith("paper-scaling-") and name.rsplit("-", 1)[1].isdigit():
-        return paper_scaling(int(name.rsplit("-", 1)[1]), **kwargs)
-    path = Path(name)
-    if path.suffix.lower() in (".json", ".yaml", ".yml"):
-        return load(path)
-    raise ValidationError(
-        "scenario", f"unknown scenario {name!r} (known: {', '.join(SCENARIOS)}, or a .json/.yaml file)"
-    )
-
-
-def load(path: str | Path) -> Problem:
-    """Read a scenario file (JSON or YAML); an outcome JSON also works (its ``scenario`` block)."""
-    path = Path(path)
-    if not path.is_file():
-        raise ValidationError("scenario", f"file not found: {path}")
-    text = path.read_text()
-    if path.suffix.lower() in (".yaml", ".yml"):
-        import yaml
-
-        data = yaml.safe_load(text)
-    else:
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise ValidationError("scenario", f"{path} is not valid JSON ({exc})") from None
-    if isinstance(data, dict) and isinstance(data.get("scenario"), dict):
-        data = data["scenario"]  # an outcome JSON: its scenario block
-    return problem_from_dict(data)
-
-
-def save(problem: Problem, path: str | Path) -> Path:
-    """Write ``problem`` as JSON or YAML (by extension)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    data = problem_to_dict(problem)
-    if path.suffix.lower() in (".yaml", ".yml"):
-        import yaml
-
-        path.write_text(yaml.safe_dump(data, sort_keys=False))
-    else:
-        path.write_text(json.dumps(data, indent=1))
-    return path
+def montecarlo_case(seed: int, n_agents: int = 3) -> tuple[Problem, int]:
+    """The Monte Carlo protocol for ``seed``: ``rng = default_rng(seed)``, then the scenario
+    (:func:`sample`), then the misreporter (:func:`sample_misreporter`) from the same generator."""
+    rng = np.random.default_rng(seed)
+    problem = sample(rng, n_agents=n_agents)
+    return problem, sample_misreporter(rng, n_agents)

@@ -20,7 +20,7 @@ from aam_vcg_env.actions import ActionCodec
 from aam_vcg_env.config import default_config, make_config
 from aam_vcg_env.outcome_cache import problem_fingerprint
 from aam_vcg_env.rewards import ScaledUtilityReward, TruthfulGainReward, UtilityReward
-from aam_vcg_env.scenarios import compact
+from planners.scenarios import compact
 
 GRID = tuple(float(v) for v in np.logspace(-2, 2, 9))
 

@@ -40,7 +40,7 @@ def child(*args: str, hash_seed: str = "0"):
         [sys.executable, str(HELPERS), *args],
         capture_output=True,
         text=True,
-        cwd=HELPERS.parents[1],
+        cwd=HELPERS.parents[2],
         env=env,
         timeout=600,
         check=True,

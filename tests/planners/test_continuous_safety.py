@@ -25,8 +25,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import planners
-from aam_vcg_env import scenarios
-from aam_vcg_env.tables import outcome_summary
+from aam_vcg_env.rendering.tables import outcome_summary
+from planners import scenarios
 from planners.safety import (
     bezier_control_points,
     bezier_min_norm,

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import planners
-from aam_vcg_env import scenarios
+from planners import scenarios
 from planners.allocation import solve_stage1
 from planners.initial_guess import initial_guess
 from planners.problem import as_report_multipliers, reported_weights

@@ -26,8 +26,8 @@ import pytest
 
 import aam_vcg_env
 import planners
-from aam_vcg_env import scenarios
 from aam_vcg_env.rewards import utility_scale
+from planners import scenarios
 
 S = planners.Status
 FAILED = (S.STAGE1_FAILED, S.CORRIDOR_FAILED, S.FINAL_INFEASIBLE, S.EXECUTION_FAILED)

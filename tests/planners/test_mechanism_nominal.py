@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import planners
-from aam_vcg_env import scenarios
+from planners import scenarios
 from planners.allocation import CALLS_PER_PIPELINE
 
 #: central calls on the nominal N = 3 case, counted as the paper does

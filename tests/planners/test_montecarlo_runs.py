@@ -12,7 +12,7 @@ import pytest
 from conftest import DEFAULT_MC_SEEDS, SLOW_MC_SEEDS, montecarlo_case
 
 import planners
-from aam_vcg_env import scenarios
+from planners import scenarios
 from planners.allocation import costs_of
 from planners.problem import reported_weights
 from planners.results import TrajectorySet

@@ -15,7 +15,7 @@ import pytest
 from conftest import quadratic_cost
 
 import planners
-from aam_vcg_env import scenarios
+from planners import scenarios
 
 TOP_LEVEL_KEYS = {
     "schema",

@@ -13,7 +13,7 @@ import pytest
 from conftest import make_agent
 
 import planners
-from aam_vcg_env import scenarios
+from planners import scenarios
 
 
 def nominal_dict() -> dict:

@@ -35,7 +35,7 @@ from hypothesis import strategies as st
 from hypothesis.errors import InvalidArgument
 
 import planners
-from aam_vcg_env.scenarios import NOMINAL_Q, NOMINAL_R
+from planners.scenarios import NOMINAL_Q, NOMINAL_R
 
 TOL = 1e-6
 _COMMON = {"deadline": None, "suppress_health_check": [HealthCheck.too_slow, HealthCheck.data_too_large]}

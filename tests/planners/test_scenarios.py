@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import planners
-from aam_vcg_env import scenarios
+from planners import scenarios
 
 NOMINAL_Q = np.diag([22.5, 22.5, 60.0, 60.0])
 

@@ -10,7 +10,7 @@ import math
 import pytest
 
 from aam_vcg_env import cli
-from aam_vcg_env.benchmark import PAPER_TABLE_I, report_json, run_benchmark
+from aam_vcg_env.studies.bench import PAPER_TABLE_I, report_json, run_benchmark
 
 ROW_KEYS = {"n_agents", "mechanism_s", "stage1_s", "agent_qp_s", "baseline_stage1_s", "central_calls"}
 

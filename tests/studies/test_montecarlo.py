@@ -13,9 +13,10 @@ import pytest
 from conftest import montecarlo_case
 
 import planners
-from aam_vcg_env import cli, scenarios
+from aam_vcg_env import cli
 from aam_vcg_env.studies.tables import TIDY_COLUMNS
 from aam_vcg_env.studies.tasks import build_problem
+from planners import scenarios
 
 SEED, RUNS, VARIANTS = 1, 2, ("P1", "P4")
 ARGV = [

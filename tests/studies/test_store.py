@@ -72,7 +72,7 @@ def test_task_round_trips_through_json_and_table_rows():
 def test_task_validation_names_the_field():
     with pytest.raises(planners.ValidationError, match="variant"):
         Task.make(COMPACT, "P9", [1, 1])
-    with pytest.raises(planners.ValidationError, match="options"):
+    with pytest.raises(planners.ValidationError, match="no_such_option"):
         Task.make(COMPACT, "P4", [1, 1], {"no_such_option": 1})
     with pytest.raises(planners.ValidationError, match="pivot"):
         Task.make(COMPACT, "P4", [1, 1], {"pivot": "cheapest"})

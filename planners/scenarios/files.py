@@ -1,0 +1,51 @@
+"""Scenario files: JSON, or YAML by extension, with the fields of the outcome JSON's ``scenario`` block."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from planners.errors import ValidationError
+from planners.problem import Problem
+from planners.serialization import problem_from_dict, problem_to_dict
+
+#: the file endings read as scenario files
+SUFFIXES = (".json", ".yaml", ".yml")
+
+
+def is_scenario_file(name: str | Path) -> bool:
+    return Path(name).suffix.lower() in SUFFIXES
+
+
+def load(path: str | Path) -> Problem:
+    """Read a scenario file (JSON or YAML); an outcome JSON also works (its ``scenario`` block)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValidationError("scenario", f"file not found: {path}")
+    text = path.read_text()
+    if path.suffix.lower() in (".yaml", ".yml"):
+        import yaml
+
+        data = yaml.safe_load(text)
+    else:
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ValidationError("scenario", f"{path} is not valid JSON ({exc})") from None
+    if isinstance(data, dict) and isinstance(data.get("scenario"), dict):
+        data = data["scenario"]  # an outcome JSON: its scenario block
+    return problem_from_dict(data)
+
+
+def save(problem: Problem, path: str | Path) -> Path:
+    """Write ``problem`` as JSON or YAML (by extension)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    data = problem_to_dict(problem)
+    if path.suffix.lower() in (".yaml", ".yml"):
+        import yaml
+
+        path.write_text(yaml.safe_dump(data, sort_keys=False))
+    else:
+        path.write_text(json.dumps(data, indent=1))
+    return path
