@@ -14,7 +14,7 @@ Every variant but P2 then re-solves each agent's QP with ``mu*`` fixed: the allo
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 
 import numpy as np
 
@@ -25,7 +25,7 @@ from planners.initial_guess import initial_guess
 from planners.joint_qp import JointShape
 from planners.options import MechanismOptions
 from planners.problem import Problem
-from planners.results import SolveRecord, Stage1Result, TrajectorySet
+from planners.results import Allocation, SolveRecord, Stage1Result, TrajectorySet
 from planners.safety import pairwise_min_distance
 from planners.solver_cache import SolverCache
 from planners.stage1 import CentralShape
@@ -41,26 +41,6 @@ CALLS_PER_PIPELINE = {
     "P4": lambda n: n + 2,
     "P5": lambda n: 3,
 }
-
-
-@dataclass(frozen=True, eq=False)
-class Allocation:
-    """The planner's allocation ``y*`` for one report profile, with what produced it."""
-
-    status: Status
-    message: str
-    trajectories: TrajectorySet | None
-    reported_cost: np.ndarray  # (N,), J_i(y*, theta~_i)
-    nominal: TrajectorySet | None = None
-    halfspaces: Halfspaces | None = None
-    mixing: np.ndarray | None = None  # (N, N, T+1), mu*
-    central_calls: int = 0
-    records: tuple[SolveRecord, ...] = ()
-    timings: dict = field(default_factory=dict)
-
-    @property
-    def ok(self) -> bool:
-        return self.status is Status.OK
 
 
 # -- stages --------------------------------------------------------------------------------------

@@ -6,13 +6,13 @@ import time
 
 import numpy as np
 
-from planners.allocation import Allocation, allocate, costs_of, solve_in_corridors
+from planners.allocation import allocate, costs_of, solve_in_corridors
 from planners.errors import ValidationError
 from planners.options import MechanismOptions, check_variant
 from planners.outcome import Outcome
 from planners.problem import COST_LIMIT, Problem, as_report_multipliers, cost_bound, reported_weights
-from planners.results import TrajectorySet
-from planners.safety import check_safety
+from planners.results import Allocation, TrajectorySet
+from planners.safety import SafetyReport, check_safety
 from planners.solver_cache import SolverCache, default_cache
 from planners.status import Status
 from planners.transfers import clarke_pivot_transfers, submit_leave_one_out
@@ -100,33 +100,9 @@ def run(
         status = Status.UNSAFE
         messages.append("; ".join(safety.violations))
     true_cost = costs_of(problem, true_weights, executed)
-    timings["total_s"] = time.perf_counter() - started
-    return Outcome(
-        problem=problem,
-        variant=variant,
-        multipliers=lam,
-        states=executed.states,
-        controls=executed.controls,
-        true_cost=true_cost,
-        reported_cost=allocation.reported_cost,
-        pivot_cost=pivot,
-        transfer=transfer,
-        utility=-true_cost - transfer,
-        social_valuation=float(-np.sum(true_cost)),
-        min_separation=safety.min_separation,
-        min_obstacle_clearance=safety.min_obstacle_clearance,
-        min_separation_continuous=safety.min_separation_continuous,
-        min_obstacle_clearance_continuous=safety.min_obstacle_clearance_continuous,
-        safe=safety.safe,
-        central_calls=calls,
-        status=status,
-        message="; ".join(messages),
-        timings=timings,
-        pivot_source=tuple(source),
-        safety=safety,
-        allocation=allocation,
-        solver_records=allocation.records + tuple(records) + tuple(exec_records),
-    )
+    records = allocation.records + tuple(records) + tuple(exec_records)
+    return _outcome(problem, variant, lam, allocation, executed, safety, true_cost, pivot, transfer, calls, status,
+                    "; ".join(messages), timings, started, source, records)  # fmt: skip
 
 
 def _failed_outcome(
@@ -141,32 +117,50 @@ def _failed_outcome(
     """No allocation: NaN trajectories and numbers, ``safe = False``, the failure as status."""
     n, T = problem.n_agents, problem.horizon
     nan = np.full(n, np.nan)
-    states, controls = np.full((n, T + 1, 4), np.nan), np.full((n, T, 2), np.nan)
-    safety = check_safety(problem, states, controls, continuous=opts.continuous_safety)
+    executed = TrajectorySet(np.full((n, T + 1, 4), np.nan), np.full((n, T, 2), np.nan))
+    safety = check_safety(problem, executed.states, executed.controls, continuous=opts.continuous_safety)
+    return _outcome(problem, variant, lam, allocation, executed, safety, nan, nan, nan, allocation.central_calls,
+                    allocation.status, allocation.message, timings, started, (), allocation.records)  # fmt: skip
+
+
+def _outcome(
+    problem: Problem,
+    variant: str,
+    lam: np.ndarray,
+    allocation: Allocation,
+    executed: TrajectorySet,
+    safety: SafetyReport,
+    true_cost: np.ndarray,
+    pivot: np.ndarray,
+    transfer: np.ndarray,
+    calls: int,
+    status: Status,
+    message: str,
+    timings: dict,
+    started: float,
+    pivot_source: tuple = (),
+    records: tuple = (),
+) -> Outcome:
+    """The one place an :class:`Outcome` is built (``utility`` and ``social_valuation`` follow from the costs)."""
     timings["total_s"] = time.perf_counter() - started
     return Outcome(
         problem=problem,
         variant=variant,
         multipliers=lam,
-        states=states,
-        controls=controls,
-        true_cost=nan,
+        states=executed.states,
+        controls=executed.controls,
+        true_cost=true_cost,
         reported_cost=allocation.reported_cost,
-        pivot_cost=nan,
-        transfer=nan,
-        utility=nan,
-        social_valuation=float("nan"),
-        min_separation=float("nan"),
-        min_obstacle_clearance=float("nan"),
-        min_separation_continuous=float("nan"),
-        min_obstacle_clearance_continuous=float("nan"),
-        safe=False,
-        central_calls=allocation.central_calls,
-        status=allocation.status,
-        message=allocation.message,
+        pivot_cost=pivot,
+        transfer=transfer,
+        utility=-true_cost - transfer,
+        social_valuation=float(-np.sum(true_cost)),
+        central_calls=calls,
+        status=status,
+        message=message,
         timings=timings,
-        pivot_source=(),
+        pivot_source=tuple(pivot_source),
         safety=safety,
         allocation=allocation,
-        solver_records=allocation.records,
+        solver_records=records,
     )

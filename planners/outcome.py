@@ -8,18 +8,17 @@ costs recomputed from ``executed`` and ``scenario`` agree with ``true_cost``;
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from planners.allocation import Allocation
 from planners.cost import trajectory_cost
 from planners.problem import Problem
+from planners.results import Allocation
 from planners.safety import SafetyReport
-from planners.serialization import problem_from_dict, problem_to_dict
+from planners.serialization import json_ready, problem_from_dict, problem_to_dict
 from planners.status import Status
 
 SCHEMA = "aam-vcg/outcome/1"
@@ -51,11 +50,6 @@ class Outcome:
     transfer: np.ndarray
     utility: np.ndarray
     social_valuation: float
-    min_separation: float
-    min_obstacle_clearance: float
-    min_separation_continuous: float
-    min_obstacle_clearance_continuous: float
-    safe: bool
     central_calls: int
     status: Status
     message: str
@@ -68,6 +62,27 @@ class Outcome:
     @property
     def ok(self) -> bool:
         return self.status is Status.OK
+
+    # the verdict and margins are the safety report's (one record, not five copies)
+    @property
+    def safe(self) -> bool:
+        return self.safety.safe
+
+    @property
+    def min_separation(self) -> float:
+        return self.safety.min_separation
+
+    @property
+    def min_obstacle_clearance(self) -> float:
+        return self.safety.min_obstacle_clearance
+
+    @property
+    def min_separation_continuous(self) -> float:
+        return self.safety.min_separation_continuous
+
+    @property
+    def min_obstacle_clearance_continuous(self) -> float:
+        return self.safety.min_obstacle_clearance_continuous
 
     @property
     def n_agents(self) -> int:
@@ -121,14 +136,12 @@ class Outcome:
 
 def _num(value) -> float | None:
     """A JSON number; NaN (not computed) and +-inf (e.g. no obstacle to clear) become ``null``."""
-    value = float(value)
-    return value if math.isfinite(value) else None
+    return json_ready(float(value))
 
 
 def _nested(arr: np.ndarray) -> list:
     """Nested lists with non-finite entries as ``None`` (JSON ``null``)."""
-    arr = np.asarray(arr, dtype=float)
-    return np.where(np.isfinite(arr), arr, None).tolist()
+    return json_ready(np.asarray(arr, dtype=float))
 
 
 def check_outcome_identities(data: dict[str, Any], rtol: float = 1e-9) -> list[str]:

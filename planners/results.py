@@ -1,10 +1,18 @@
-"""Plain result records passed between the stages of the mechanism."""
+"""Plain result records passed between the stages of the mechanism: solver records, trajectory
+sets, Stage-1 and agent-QP results, the allocation and the transfers (the modules that compute
+them import them from here)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+from planners.status import Status
+
+if TYPE_CHECKING:
+    from planners.halfspaces import Halfspaces
 
 
 @dataclass(frozen=True)
@@ -61,3 +69,37 @@ class AgentPlan:
     mixing: np.ndarray  # (N-1, T+1), the shares this agent claims against each other agent
     cost: float
     record: SolveRecord
+
+
+@dataclass(frozen=True, eq=False)
+class Allocation:
+    """The planner's allocation ``y*`` for one report profile, with what produced it."""
+
+    status: Status
+    message: str
+    trajectories: TrajectorySet | None
+    reported_cost: np.ndarray  # (N,), J_i(y*, theta~_i)
+    nominal: TrajectorySet | None = None
+    halfspaces: Halfspaces | None = None
+    mixing: np.ndarray | None = None  # (N, N, T+1), mu*
+    central_calls: int = 0
+    records: tuple[SolveRecord, ...] = ()
+    timings: dict = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return self.status is Status.OK
+
+
+@dataclass(frozen=True, eq=False)
+class Transfers:
+    """Pivot costs, transfers and how each pivot was obtained."""
+
+    pivot_cost: np.ndarray  # (N,)
+    transfer: np.ndarray  # (N,)
+    pivot_source: tuple[str, ...]
+    central_calls: int
+    status: Status
+    messages: tuple[str, ...]
+    records: tuple[SolveRecord, ...]
+    seconds: float

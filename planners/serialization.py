@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -94,3 +95,25 @@ def problem_from_dict(data: Mapping[str, Any]) -> Problem:
         name=str(data.get("name", "custom")),
         horizon_steps=data.get("horizon_steps"),
     )
+
+
+def json_ready(value: Any) -> Any:
+    """``value`` as strict JSON data: every non-finite float (NaN: not computed; +-inf: e.g. no
+    obstacle to clear) becomes ``None`` (``null``), numpy arrays nested lists, numpy scalars Python
+    numbers; dicts, lists and tuples are converted item by item, anything else is returned as is."""
+    if isinstance(value, np.ndarray):
+        if value.dtype.kind == "f":
+            return np.where(np.isfinite(value), value, None).tolist()
+        return json_ready(value.tolist())
+    if isinstance(value, (float, np.floating)):
+        value = float(value)
+        return value if math.isfinite(value) else None
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, Mapping):
+        return {key: json_ready(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_ready(item) for item in value]
+    return value

@@ -12,33 +12,18 @@ from __future__ import annotations
 
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
 
 import numpy as np
 
-from planners.allocation import Allocation, Weights, allocate
+from planners.allocation import Weights, allocate
 from planners.options import MechanismOptions
 from planners.problem import Problem
-from planners.results import SolveRecord
+from planners.results import Allocation, Transfers
 from planners.solver_cache import SolverCache, default_cache
 from planners.status import Status
 
 #: where agent i's pivot cost came from
 PIVOT_SOURCES = ("pipeline", "allocation", "fallback")
-
-
-@dataclass(frozen=True, eq=False)
-class Transfers:
-    """Pivot costs, transfers and how each pivot was obtained."""
-
-    pivot_cost: np.ndarray  # (N,)
-    transfer: np.ndarray  # (N,)
-    pivot_source: tuple[str, ...]
-    central_calls: int
-    status: Status
-    messages: tuple[str, ...]
-    records: tuple[SolveRecord, ...]
-    seconds: float
 
 
 def leave_one_out(

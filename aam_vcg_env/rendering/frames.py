@@ -189,8 +189,3 @@ class Viewer:
 
     def close(self) -> None:
         self._renderer = None
-
-
-def render_frame(outcome: Outcome, step: int | None = None, width: int = 640, height: int = 480) -> np.ndarray:
-    """One RGB ``uint8`` frame ``(height, width, 3)`` of ``outcome`` at ``step`` (a fresh renderer)."""
-    return FrameRenderer(outcome.problem, outcome, width=width, height=height).render(step)

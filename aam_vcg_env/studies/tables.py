@@ -44,7 +44,7 @@ import io
 import json
 import math
 import os
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -54,6 +54,7 @@ from rich.console import Console
 from rich.table import Table
 
 from aam_vcg_env.studies.tasks import AGENT_FIELDS, Task, canonical_json
+from planners.serialization import json_ready
 
 TIDY_COLUMNS = (
     "study", "run", "scenario", "scenario_spec", "seed", "n_agents", "variant", "options", "profile",
@@ -139,14 +140,11 @@ def write_text(path: str | Path, text: str) -> Path:
 
 
 def write_json(path: str | Path, data: Any) -> Path:
-    return write_text(path, json.dumps(data, indent=1, allow_nan=False, default=_json_default) + "\n")
+    """``data`` as strict JSON (non-finite numbers as ``null``, :func:`planners.serialization.json_ready`)."""
+    return write_text(path, json.dumps(json_ready(data), indent=1, allow_nan=False, default=_json_default) + "\n")
 
 
 def _json_default(value: Any) -> Any:
-    if isinstance(value, (np.integer,)):
-        return int(value)
-    if isinstance(value, (np.floating,)):
-        return float(value)
     if isinstance(value, Path):
         return str(value)
     raise TypeError(f"not JSON serializable: {type(value).__name__}")
@@ -159,11 +157,6 @@ def write_table(frame: pd.DataFrame, path: str | Path, csv: bool = False) -> lis
     if csv:
         written.append(_atomic(path.with_suffix(".csv"), lambda tmp: frame.to_csv(tmp, index=False)))
     return written
-
-
-def read_table(path: str | Path) -> pd.DataFrame:
-    path = Path(path)
-    return pd.read_parquet(path) if path.suffix == ".parquet" else pd.read_csv(path)
 
 
 # -- summary tables ---------------------------------------------------------------------------------
@@ -218,12 +211,3 @@ def save_summary(
     text = f"**{title}**\n\n" + (f"{note}\n\n" if note else "") + markdown_table(frame, formats) + "\n"
     write_text(directory / f"{name}.md", text)
     return {"name": name, "title": title, "csv": f"{name}.csv", "md": f"{name}.md", "note": note}
-
-
-def usable(frame: pd.DataFrame) -> pd.DataFrame:
-    """Rows of runs with status ``ok`` (the only ones the summaries average)."""
-    return frame[frame["status"] == "ok"]
-
-
-def select_columns(frame: pd.DataFrame, columns: Sequence[str]) -> pd.DataFrame:
-    return frame.loc[:, list(columns)].reset_index(drop=True)
