@@ -60,11 +60,11 @@ class MechanismOptions:
         tie_break: weight of the Stage-2 / P5 tie-break relative to the scaled cost.
         stage1_solver: ``"scp"`` (default: sequential convex QPs with tangent halfspaces,
             :mod:`planners.stage1_scp`; falls back to IPOPT from the same guess if a QP fails or
-            it does not settle) or ``"ipopt"`` (the NLP directly). On the nominal case and the
-            Monte Carlo seeds measured, SCP ended at equal or lower objectives and made the whole
-            P4 mechanism about 2.5x faster (its leave-one-out problems especially).
+            it does not settle) or ``"ipopt"`` (the NLP directly); measurements in docs/performance.md.
         workers: processes for the leave-one-out pipelines (1: in this process). Each worker
-            builds its own solvers once and keeps them; the numbers are identical.
+            builds its own solvers once and keeps them; the numbers are identical. The workers are
+            spawned (a script that asks for them needs the usual ``if __name__ == "__main__":``
+            guard) and shut down at exit or by :func:`planners.transfers.shutdown_pools`.
         inter_sample_safety: enforce safety *between* the samples too (docs/reliability.md).
             Stage 1 keeps the nominal continuous-time curves ``2r + delta`` apart (and
             ``r + delta`` from the obstacles) with one separating direction per interval, and
