@@ -13,7 +13,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Polygon
 
-from aam_vcg_env.rendering.figures import (
+from aam_vcg_env.rendering.scene import (
     CORRIDOR_WINDOW,
     Box,
     agent_color,

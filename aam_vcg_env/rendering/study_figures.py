@@ -26,7 +26,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from aam_vcg_env.rendering.figures import agent_color
+from aam_vcg_env.rendering.scene import agent_color
 from planners.outcome import Outcome
 
 VARIANT_COLORS = {"P1": "tab:red", "P2": "tab:orange", "P3": "tab:green", "P4": "tab:blue", "P5": "tab:purple"}
