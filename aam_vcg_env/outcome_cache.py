@@ -8,11 +8,11 @@ from __future__ import annotations
 
 import hashlib
 import json
-from collections import OrderedDict
 from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+from cachetools import LRUCache
 
 import planners
 
@@ -24,11 +24,11 @@ def problem_fingerprint(problem: planners.Problem) -> str:
 
 
 class OutcomeCache:
-    """LRU cache around :func:`planners.run` (``max_size = 0`` disables caching)."""
+    """LRU cache (cachetools) around :func:`planners.run` (``max_size = 0`` disables caching)."""
 
     def __init__(self, max_size: int = 256) -> None:
         self.max_size = max_size
-        self._store: OrderedDict[tuple, planners.Outcome] = OrderedDict()
+        self._store: LRUCache[tuple, planners.Outcome] = LRUCache(maxsize=max(1, max_size))
         self._fingerprints: dict[int, tuple[planners.Problem, str]] = {}
         self.hits = 0
         self.misses = 0
@@ -47,16 +47,14 @@ class OutcomeCache:
     ) -> planners.Outcome:
         lam = planners.as_report_multipliers(multipliers, problem.n_agents)  # (N, 2): scalar == per-term key
         key = (self._fingerprint(problem), variant, lam.tobytes(), tuple(sorted(options.items())))
-        if key in self._store:
+        outcome = self._store.get(key)  # a hit also marks the entry as recently used
+        if outcome is not None:
             self.hits += 1
-            self._store.move_to_end(key)
-            return self._store[key]
+            return outcome
         self.misses += 1
         outcome = planners.run(problem, lam, variant, **options)
         if self.max_size > 0:
             self._store[key] = outcome
-            while len(self._store) > self.max_size:
-                self._store.popitem(last=False)
         return outcome
 
     def clear(self) -> None:

@@ -1,8 +1,8 @@
 """Progress of a study: a rich progress bar on a terminal, periodic lines in a log, or nothing.
 
 :func:`make_progress` picks the form: ``quiet=True`` gives :class:`QuietProgress`; on a terminal a
-:class:`BarProgress` (done/total, tasks per second over the tasks computed in this run, elapsed
-and ETA); otherwise (output redirected to a log file) a :class:`LineProgress` that writes one
+:class:`BarProgress` (rich's bar: done/total, rate and ETA from rich's speed estimate of the tasks
+computed in this run, elapsed); otherwise (output redirected to a log file) a :class:`LineProgress` that writes one
 line every ``interval`` seconds and one at the end. All write to stderr, so stdout keeps the tables.
 """
 
@@ -14,7 +14,15 @@ import time
 from typing import TextIO
 
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, ProgressColumn, TextColumn, TimeElapsedColumn
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    ProgressColumn,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
 from rich.text import Text
 
 
@@ -56,26 +64,15 @@ class QuietProgress:
 
 
 class _RateColumn(ProgressColumn):
-    def __init__(self, rate: _Rate) -> None:
-        super().__init__()
-        self.rate = rate
+    """rich's own speed estimate of the task (advances only: stored tasks at the start do not count),
+    as tasks per second or, below one, seconds per task (rich has no such column for bounded tasks)."""
 
     def render(self, task) -> Text:
-        rate = self.rate.per_second()
-        if rate != rate:
+        rate = task.speed
+        if not rate:
             return Text("- task/s", style="progress.data.speed")
         text = f"{rate:.2f} task/s" if rate >= 1 else f"{1 / rate:.1f} s/task"
         return Text(text, style="progress.data.speed")
-
-
-class _EtaColumn(ProgressColumn):
-    def __init__(self, rate: _Rate) -> None:
-        super().__init__()
-        self.rate = rate
-
-    def render(self, task) -> Text:
-        remaining = int((task.total or 0) - task.completed)
-        return Text("ETA " + _eta(self.rate.eta(remaining)), style="progress.remaining")
 
 
 class BarProgress:
@@ -86,14 +83,14 @@ class BarProgress:
         self._progress: Progress | None = None
 
     def start(self, description: str, total: int, completed: int = 0) -> None:
-        self.rate = _Rate()
         self._progress = Progress(
             TextColumn("[bold]{task.description}"),
             BarColumn(),
             MofNCompleteColumn(),
-            _RateColumn(self.rate),
+            _RateColumn(),
             TimeElapsedColumn(),
-            _EtaColumn(self.rate),
+            TextColumn("ETA"),
+            TimeRemainingColumn(),
             console=self.console,
             transient=False,
         )
@@ -101,7 +98,6 @@ class BarProgress:
         self._task = self._progress.add_task(description, total=total, completed=completed)
 
     def advance(self, n: int = 1) -> None:
-        self.rate.computed += n
         self._progress.advance(self._task, n)
 
     def add_total(self, n: int) -> None:

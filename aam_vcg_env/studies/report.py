@@ -17,6 +17,8 @@ import os
 from pathlib import Path
 from typing import Any
 
+import markdown
+
 import planners
 from aam_vcg_env.studies.common import MANIFEST
 from aam_vcg_env.studies.tables import write_text
@@ -98,33 +100,8 @@ def markdown_report(studies: list[tuple[Path, dict[str, Any]]], base: Path) -> s
 
 
 def _markdown_block_to_html(text: str) -> str:
-    """The Markdown this package writes (bold titles, paragraphs, pipe tables) as HTML."""
-    out, table = [], []
-
-    def flush_table() -> None:
-        if not table:
-            return
-        rows = [[c.strip().replace("\\|", "|") for c in line.strip().strip("|").split(" | ")] for line in table]
-        head, body = rows[0], rows[2:]
-        out.append("<table><thead><tr>" + "".join(f"<th>{html.escape(c)}</th>" for c in head) + "</tr></thead><tbody>")
-        for row in body:
-            out.append("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in row) + "</tr>")
-        out.append("</tbody></table>")
-        table.clear()
-
-    for line in text.splitlines():
-        if line.startswith("|"):
-            table.append(line)
-            continue
-        flush_table()
-        if not line.strip():
-            continue
-        if line.startswith("**") and line.endswith("**"):
-            out.append(f"<h3>{html.escape(line.strip('*'))}</h3>")
-        else:
-            out.append(f"<p>{html.escape(line)}</p>")
-    flush_table()
-    return "\n".join(out)
+    """A summary table file (bold title, note, pipe table) as HTML (the ``markdown`` package)."""
+    return markdown.markdown(text, extensions=["tables"])
 
 
 def html_report(studies: list[tuple[Path, dict[str, Any]]]) -> str:
