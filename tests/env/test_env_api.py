@@ -3,6 +3,9 @@ rendering, registration, bad actions, rewards, multi-round episodes and the Mont
 
 Nearly everything runs the fast ``compact`` scenario (a mechanism run is a fraction of a second);
 the paper's nominal case is stepped once, the Monte Carlo scenario once (about 3-4 s a step).
+
+Over 350 lines: one test per clause of the environment's public contract (DESIGN section 5); the
+shared helpers (``make``, ``actions_for``) keep them in one module.
 """
 
 from __future__ import annotations

@@ -2,6 +2,8 @@
 
 Bad config values raise planners.ValidationError naming the field (DESIGN section 6); the
 documented defaults are what the environment uses; actions and report multipliers map both ways.
+
+Over 350 lines: one short test per config key and per codec direction (a table of cases).
 """
 
 from __future__ import annotations

@@ -1,6 +1,8 @@
 """Bad input raises planners.ValidationError whose ``.field`` names the offending field (DESIGN section 6).
 
 Every check here is pure validation: no solver runs (``planners.run`` validates before solving).
+
+Over 350 lines: one case per validated field of the problem, the options and the multipliers.
 """
 
 from __future__ import annotations
