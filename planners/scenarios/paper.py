@@ -42,22 +42,34 @@ def landing_steps(n_agents: int) -> list[int]:
 
 def paper_scaling(n_agents: int = 3) -> Problem:
     """The N-agent family of the scalability study (reduces to ``paper-nominal`` at N = 3)."""
+    check_agent_count(n_agents)
+    name = "paper-nominal" if n_agents == 3 else f"paper-scaling-{n_agents}"
+    return column_problem(n_agents, 2.0, 40.0, -40.0, landing_steps(n_agents), TUNNEL, name)
+
+
+def check_agent_count(n_agents) -> None:
     if not isinstance(n_agents, (int, np.integer)) or n_agents < 1:
         raise ValidationError("n_agents", f"must be an integer >= 1, got {n_agents!r}")
-    ys = 2.0 * ((n_agents - 1) / 2 - np.arange(n_agents))
+
+
+def column_problem(
+    n_agents: int, spacing: float, x_start: float, x_goal: float, steps, obstacles, name: str
+) -> Problem:
+    """``n_agents`` at rest in a column ``spacing`` m apart (centred on ``y = 0``) at ``x = x_start``,
+    landing at ``x = x_goal`` with the ``y`` order reversed at ``steps``; nominal weights, paper dynamics."""
+    ys = spacing * ((n_agents - 1) / 2 - np.arange(n_agents))
     agents = tuple(
         AgentSpec(
-            x0=[40.0, ys[i], 0.0, 0.0],
-            goal=[-40.0, -ys[i], 0.0, 0.0],
+            x0=[x_start, ys[i], 0.0, 0.0],
+            goal=[x_goal, -ys[i], 0.0, 0.0],
             landing_step=step,
             Q=NOMINAL_Q,
             Qf=NOMINAL_Q,
             R=NOMINAL_R,
         )
-        for i, step in enumerate(landing_steps(n_agents))
+        for i, step in enumerate(steps)
     )
-    name = "paper-nominal" if n_agents == 3 else f"paper-scaling-{n_agents}"
-    return Problem(agents=agents, dynamics=PAPER_DYNAMICS, radius=PAPER_RADIUS, obstacles=TUNNEL, name=name)
+    return Problem(agents=agents, dynamics=PAPER_DYNAMICS, radius=PAPER_RADIUS, obstacles=obstacles, name=name)
 
 
 def paper_nominal() -> Problem:
