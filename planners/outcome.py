@@ -24,6 +24,11 @@ from planners.status import Status
 SCHEMA = "aam-vcg/outcome/1"
 
 
+def _from_safety(name: str) -> property:
+    """A read-only attribute of the outcome that is its safety report's ``name``."""
+    return property(lambda self: getattr(self.safety, name), doc=f"``safety.{name}``")
+
+
 @dataclass(frozen=True, eq=False)
 class Outcome:
     """Everything one run of :func:`planners.run` produced.
@@ -64,25 +69,11 @@ class Outcome:
         return self.status is Status.OK
 
     # the verdict and margins are the safety report's (one record, not five copies)
-    @property
-    def safe(self) -> bool:
-        return self.safety.safe
-
-    @property
-    def min_separation(self) -> float:
-        return self.safety.min_separation
-
-    @property
-    def min_obstacle_clearance(self) -> float:
-        return self.safety.min_obstacle_clearance
-
-    @property
-    def min_separation_continuous(self) -> float:
-        return self.safety.min_separation_continuous
-
-    @property
-    def min_obstacle_clearance_continuous(self) -> float:
-        return self.safety.min_obstacle_clearance_continuous
+    safe = _from_safety("safe")
+    min_separation = _from_safety("min_separation")
+    min_obstacle_clearance = _from_safety("min_obstacle_clearance")
+    min_separation_continuous = _from_safety("min_separation_continuous")
+    min_obstacle_clearance_continuous = _from_safety("min_obstacle_clearance_continuous")
 
     @property
     def n_agents(self) -> int:
