@@ -19,7 +19,7 @@ A second property runs the inter-sample option and falsifies its certificate by 
 reproducible and a couple of minutes long) or ``HYPOTHESIS_PROFILE=nightly`` (many more, random,
 failures kept in the example database):
 
-    HYPOTHESIS_PROFILE=nightly python -m pytest tests/test_properties.py -n 2 --hypothesis-show-statistics
+    HYPOTHESIS_PROFILE=nightly python -m pytest tests/planners/test_properties.py -n 2 --hypothesis-show-statistics
 """
 
 from __future__ import annotations
