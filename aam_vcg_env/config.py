@@ -7,7 +7,7 @@ Keys (``default_config()``):
                         ``"paper-montecarlo"`` (a fresh draw at every round from the episode RNG).
 ``n_agents``            agent count for scenario families (``paper-scaling``, ``paper-montecarlo``,
                         ``compact``); ``None`` uses the family's default.
-``variant``             ``"P1"`` .. ``"P5"`` (default ``"P4"``).
+``variant``             one of ``planners.VARIANTS`` (default ``"P4"``).
 ``action_type``         ``"continuous"``: ``Box(-1, 1)`` mapped linearly to ``log10 lambda`` in
                         ``[log10 lambda_min, log10 lambda_max]``; ``"discrete"``: an index into
                         ``multiplier_grid``.

@@ -21,8 +21,8 @@ pair, so the corridors are disjoint in continuous time.
 ``c`` scales the cost to order one; ``w`` is the Stage-2 tie-break (claim the least space that
 attains the optimum). In the final re-solve and the execution ``mu`` is fixed by ``mu_lo = mu_hi``
 and ``w = 0``. One solver per shape ``(T, n_others, n_obstacles, dt, backend)``; all data are
-parameters or bounds. Backends: PIQP (sparse interior point, default: about 8 ms for the nominal
-N = 3 agent QP) or IPOPT (the straightforward reference, about 65 ms).
+parameters or bounds. Backends: PIQP (sparse interior point, the default) or IPOPT (the
+straightforward reference, several times slower; timings in docs/performance.md).
 """
 
 from __future__ import annotations
