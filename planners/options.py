@@ -14,8 +14,9 @@ from typing import Any, Literal, get_args, get_type_hints
 import numpy as np
 
 from planners.errors import ValidationError, finite_number
+from planners.passing_orders import check_orders_setting
 
-Variant = Literal["P1", "P2", "P3", "P4", "P5"]
+Variant = Literal["P1", "P2", "P3", "P4", "P5", "P6"]
 PivotMode = Literal["pipeline", "best"]
 LooGuess = Literal["cold", "allocation"]
 QpBackend = Literal["piqp", "ipopt"]
@@ -78,6 +79,11 @@ class MechanismOptions:
         stage1_max_iter: IPOPT's iteration limit in Stage 1 (the NLP, and the fallback of SCP).
             Hitting it is the status ``stage1_failed`` (``Maximum_Iterations_Exceeded``).
         qp_max_iter: iteration limit of every corridor / joint QP (PIQP, and IPOPT's fallback).
+        stage1_orders: the candidate passing orders Stage 1 starts from
+            (:mod:`planners.passing_orders`): ``"guess"`` (the single documented start), an integer
+            ``K`` (the landing order, then the ``K - 1`` orders nearest to it) or ``"all"``. The
+            pipeline runs from each and the lowest reported social cost wins; leave-one-out runs
+            use the induced orders. For P6 it is the set of reference candidates.
     """
 
     bounded_mixing: bool = True
@@ -91,6 +97,7 @@ class MechanismOptions:
     continuous_safety: bool | None = None
     stage1_max_iter: int = 3000
     qp_max_iter: int = 1000
+    stage1_orders: str | int = "guess"
 
     def __post_init__(self) -> None:
         if not isinstance(self.bounded_mixing, bool):
@@ -112,6 +119,7 @@ class MechanismOptions:
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                 raise ValidationError(name, f"must be an integer >= 1, got {value!r}")
             object.__setattr__(self, name, int(value))
+        check_orders_setting(self.stage1_orders)
 
     @classmethod
     def from_mapping(cls, options: Mapping[str, Any] | None) -> MechanismOptions:

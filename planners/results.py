@@ -85,6 +85,8 @@ class Allocation:
     central_calls: int = 0
     records: tuple[SolveRecord, ...] = ()
     timings: dict = field(default_factory=dict)
+    stage1_order: tuple[int, ...] | None = None  # the winning candidate's passing order (None: documented guess)
+    candidates: int = 1  # how many candidate starts were run
 
     @property
     def ok(self) -> bool:

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 import planners
-from aam_vcg_env.cli.mechanism_flags import add_mechanism_flags, mechanism_options
+from aam_vcg_env.cli.mechanism_flags import add_mechanism_flags, mechanism_options, parse_orders  # noqa: F401
 from aam_vcg_env.rendering.tables import outcome_summary, outcome_table
 from planners import scenarios
 from planners.options import STAGE1_SOLVERS
