@@ -1,33 +1,42 @@
 """The mechanism flags of the ``aam-vcg`` commands, generated from :class:`planners.MechanismOptions`.
 
 Every choice field (a ``Literal``) becomes ``--field-name`` with its values as the choices, and
-``bounded_mixing`` becomes ``--unbounded-mixing``; a flag not given leaves the planner's default, so
-a new option field appears on the command line without an edit here.
+``bounded_mixing`` becomes ``--unbounded-mixing``, and a field with a text form (:data:`PARSED`)
+becomes ``--field-name TEXT``; a flag not given leaves the planner's default, so a new choice field
+appears on the command line without an edit here.
 """
 
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from dataclasses import fields
 from typing import Any
 
 from planners.options import MechanismOptions, choices
 
 _DEFAULTS = {f.name: f.default for f in fields(MechanismOptions)}
+#: option fields that are not a choice: ``field -> (how the flag's text is read, help)``
+PARSED: dict[str, tuple[Callable[[str], Any], str]] = {}
 
 
 def add_mechanism_flags(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
-    """Add ``--unbounded-mixing`` and one ``--name`` per choice field of the options."""
+    """Add one ``--name`` per choice field and per :data:`PARSED` field of the options, and ``--unbounded-mixing``."""
     for name, allowed in choices().items():
         parser.add_argument(
             "--" + name.replace("_", "-"), default=None, choices=allowed, help=f"(default: {_DEFAULTS[name]})"
         )
+    for name, (_, text) in PARSED.items():
+        parser.add_argument("--" + name.replace("_", "-"), default=None, help=f"{text} (default: {_DEFAULTS[name]})")
     parser.add_argument("--unbounded-mixing", action="store_true", help="the paper's mu in [0, 1] (may be infeasible)")
 
 
 def mechanism_options(args: argparse.Namespace) -> dict[str, Any]:
     """The options of ``planners.run`` the flags gave (the planner's defaults for the rest)."""
     options: dict[str, Any] = {name: getattr(args, name) for name in choices() if getattr(args, name) is not None}
+    for name, (parse, _) in PARSED.items():
+        if getattr(args, name) is not None:
+            options[name] = parse(getattr(args, name))
     if args.unbounded_mixing:
         options["bounded_mixing"] = False
     return options

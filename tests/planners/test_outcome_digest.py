@@ -1,9 +1,10 @@
 """The nominal outcome JSON of every variant, pinned by its SHA-256 (restructurings keep it bit-identical).
 
-The digest is over ``json.dumps(outcome.to_dict(include_timings=False), sort_keys=True)``: every
-number of the outcome JSON (the scenario, the per-agent costs, transfers and utilities, the executed
-trajectories, the mixing) to the last bit. A change that is meant to move the numbers (a solver
-setting, a new default) updates the digests here, and says so.
+The digest is over the outcome JSON's keys of :data:`KEYS` (``json.dumps(..., sort_keys=True)``):
+every number of it (the scenario, the per-agent costs, transfers and utilities, the executed
+trajectories, the mixing, the margins) to the last bit; a key added to the JSON later does not change
+it. A change that is meant to move the numbers (a solver setting, a new default) updates the digests
+here, and says so.
 """
 
 from __future__ import annotations
@@ -13,18 +14,37 @@ import json
 
 import pytest
 
-#: computed on this machine's build (numpy, CasADi 3.8.2 with IPOPT/MUMPS and PIQP)
+#: the outcome JSON keys the digest covers (every number of DESIGN section 5; timings are not numbers of the run)
+KEYS = (
+    "scenario",
+    "variant",
+    "multipliers",
+    "agents",
+    "executed",
+    "mixing",
+    "social_valuation",
+    "min_separation",
+    "min_obstacle_clearance",
+    "min_separation_continuous",
+    "min_obstacle_clearance_continuous",
+    "safe",
+    "central_calls",
+    "status",
+)
+#: computed on the code before the restructuring of issue 12, on this machine's build (numpy, CasADi 3.8.2
+#: with IPOPT/MUMPS and PIQP)
 NOMINAL_DIGESTS = {
-    "P1": "498b0559d4796a99ab8191625028b51a1ed4de37a5e68e2c7fe0c713322a5ac5",
-    "P2": "be257264bd964ea418fee222b030e0ff9ece5410464873c05a2152ef095a16ad",
-    "P3": "82b39e82beb7483f3112c90053d2de918facb7066c8fc13cfe1f212dc7825ca9",
-    "P4": "2a344c51e5030ca6c88cc6479069b3f6590d0636ae0cb79768cdbc3195aec8a3",
-    "P5": "1eaf778bbe577b3fd3cd76ca1d7379798ac4b090ffa99cf0a3f9e63a6608c380",
+    "P1": "0f00509872a7c3d20306c869218e41d02c8953565f686fb30dd4c16419f82c90",
+    "P2": "fef140b56c68a602683b4f526163cd656b8aa35973a65a680c9da9af0a2d0531",
+    "P3": "5ec252003b81f0f278757662412d0b227d18fef854896ae76e8965e460408e42",
+    "P4": "6c090a5afc42d00ea956c0b22b887773dd7def4afc04617847d143d0351252d4",
+    "P5": "7a6d64198feeb5861899b4cda5d0a18de9e5cda6e0e1a6c5a5f6b486161f5b97",
 }
 
 
 def outcome_digest(outcome) -> str:
-    text = json.dumps(outcome.to_dict(include_timings=False), sort_keys=True, allow_nan=False)
+    data = outcome.to_dict(include_timings=False)
+    text = json.dumps({k: data[k] for k in KEYS if k in data}, sort_keys=True, allow_nan=False)
     return hashlib.sha256(text.encode()).hexdigest()
 
 
