@@ -1,9 +1,9 @@
 """The mechanism flags of the ``aam-vcg`` commands, generated from :class:`planners.MechanismOptions`.
 
 Every choice field (a ``Literal``) becomes ``--field-name`` with its values as the choices, and
-``bounded_mixing`` becomes ``--unbounded-mixing``, and a field with a text form (:data:`PARSED`) becomes
-``--field-name TEXT``; a flag not given leaves the planner's default, so a new choice field appears on
-the command line without an edit here.
+``bounded_mixing`` becomes ``--unbounded-mixing``, and a field with a text form (:data:`PARSED`)
+becomes ``--field-name TEXT``; a flag not given leaves the planner's default, so a new choice field
+appears on the command line without an edit here.
 """
 
 from __future__ import annotations
@@ -32,14 +32,14 @@ def parse_orders(text: str) -> str | int:
         ) from None
 
 
-#: option fields that are not a choice: how the flag's text is read, and its help
+#: option fields that are not a choice: ``field -> (how the flag's text is read, help)``
 PARSED: dict[str, tuple[Callable[[str], Any], str]] = {
     "stage1_orders": (parse_orders, "candidate passing orders: guess, all or K"),
 }
 
 
 def add_mechanism_flags(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
-    """Add ``--unbounded-mixing`` and one ``--name`` per choice field of the options."""
+    """Add one ``--name`` per choice field and per :data:`PARSED` field of the options, and ``--unbounded-mixing``."""
     for name, allowed in choices().items():
         parser.add_argument(
             "--" + name.replace("_", "-"), default=None, choices=allowed, help=f"(default: {_DEFAULTS[name]})"
