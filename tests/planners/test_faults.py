@@ -15,6 +15,9 @@ trajectory as ``ok``. No solver is mocked: each failure is produced by the solve
 |   re-solves meet but an execution QP does not              |                    |
 | a QP iteration limit one leave-one-out run misses          | ``pivot_failed``   |
 | ``continuous_safety=True`` without ``inter_sample_safety`` | ``unsafe``         |
+
+Over 350 lines (once the pivot-failure routes grow): one test per failure route of the table, each
+with its environment counterpart, sharing the compact scenarios defined here.
 """
 
 from __future__ import annotations
