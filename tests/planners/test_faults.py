@@ -16,7 +16,7 @@ trajectory as ``ok``. No solver is mocked: each failure is produced by the solve
 | a QP iteration limit one leave-one-out run misses          | ``pivot_failed``   |
 | ``continuous_safety=True`` without ``inter_sample_safety`` | ``unsafe``         |
 
-Over 350 lines (once the pivot-failure routes grow): one test per failure route of the table, each
+Over 350 lines: one test per failure route of the table (the pivot-failure routes take several), each
 with its environment counterpart, sharing the compact scenarios defined here.
 """
 
