@@ -1,14 +1,5 @@
-"""The report-policy protocol shared by scripted, searched and learned policies."""
+"""The report-policy protocol lives with the environment that accepts it (:mod:`aam_vcg_env.policy`)."""
 
-from __future__ import annotations
+from aam_vcg_env.policy import ReportPolicy
 
-from typing import Any, Protocol, runtime_checkable
-
-import numpy as np
-
-
-@runtime_checkable
-class ReportPolicy(Protocol):
-    """Maps an agent's observation to an action of its action space (a report multiplier)."""
-
-    def act(self, observation: np.ndarray) -> Any: ...
+__all__ = ["ReportPolicy"]

@@ -10,37 +10,25 @@ feasible candidate), giving ``t_i < 0``; ``pivot="best"`` takes the lower of the
 
 from __future__ import annotations
 
+import atexit
+import multiprocessing
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 
-from planners.allocation import Allocation, Weights, allocate
+from planners.allocation import Weights, allocate
 from planners.options import MechanismOptions
 from planners.passing_orders import candidate_orders, induced_orders, retry_orders
 from planners.problem import Problem
-from planners.results import SolveRecord
+from planners.results import Allocation, Transfers
 from planners.solver_cache import SolverCache, default_cache
 from planners.status import Status
 from planners.strategyproof import allocate_in_range, reference_range
 
 #: where agent i's pivot cost came from
 PIVOT_SOURCES = ("pipeline", "allocation", "fallback")
-
-
-@dataclass(frozen=True, eq=False)
-class Transfers:
-    """Pivot costs, transfers and how each pivot was obtained."""
-
-    pivot_cost: np.ndarray  # (N,)
-    transfer: np.ndarray  # (N,)
-    pivot_source: tuple[str, ...]
-    central_calls: int
-    status: Status
-    messages: tuple[str, ...]
-    records: tuple[SolveRecord, ...]
-    seconds: float
 
 
 def leave_one_out(
@@ -89,10 +77,22 @@ _POOLS: dict[int, ProcessPoolExecutor] = {}
 
 
 def worker_pool(workers: int) -> ProcessPoolExecutor:
-    """A process pool kept for the life of the process (workers keep their built solvers)."""
+    """A process pool kept until :func:`shutdown_pools` (at the latest at exit), so its workers keep
+    their built solvers. Spawned, not forked: a worker never inherits the caller's threads, locks or
+    solver objects, whatever process calls :func:`planners.run`."""
     if workers not in _POOLS:
-        _POOLS[workers] = ProcessPoolExecutor(max_workers=workers)
+        _POOLS[workers] = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
     return _POOLS[workers]
+
+
+def shutdown_pools() -> None:
+    """Shut the leave-one-out pools down (queued work is cancelled); the next run starts a fresh pool."""
+    while _POOLS:
+        _, pool = _POOLS.popitem()
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+atexit.register(shutdown_pools)
 
 
 def submit_leave_one_out(problem: Problem, weights: Weights, variant: str, options: MechanismOptions):

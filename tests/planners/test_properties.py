@@ -19,7 +19,7 @@ A second property runs the inter-sample option and falsifies its certificate by 
 reproducible and a couple of minutes long) or ``HYPOTHESIS_PROFILE=nightly`` (many more, random,
 failures kept in the example database):
 
-    HYPOTHESIS_PROFILE=nightly python -m pytest tests/test_properties.py -n 2 --hypothesis-show-statistics
+    HYPOTHESIS_PROFILE=nightly python -m pytest tests/planners/test_properties.py -n 2 --hypothesis-show-statistics
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ from hypothesis import strategies as st
 from hypothesis.errors import InvalidArgument
 
 import planners
-from aam_vcg_env.scenarios import NOMINAL_Q, NOMINAL_R
+from planners.scenarios import NOMINAL_Q, NOMINAL_R
 
 TOL = 1e-6
 _COMMON = {"deadline": None, "suppress_health_check": [HealthCheck.too_slow, HealthCheck.data_too_large]}

@@ -15,6 +15,9 @@ trajectory as ``ok``. No solver is mocked: each failure is produced by the solve
 |   re-solves meet but an execution QP does not              |                    |
 | a QP iteration limit one leave-one-out run misses          | ``pivot_failed``   |
 | ``continuous_safety=True`` without ``inter_sample_safety`` | ``unsafe``         |
+
+Over 350 lines: one test per failure route of the table (the pivot-failure routes take several), each
+with its environment counterpart, sharing the compact scenarios defined here.
 """
 
 from __future__ import annotations
@@ -26,8 +29,8 @@ import pytest
 
 import aam_vcg_env
 import planners
-from aam_vcg_env import scenarios
 from aam_vcg_env.rewards import utility_scale
+from planners import scenarios
 
 S = planners.Status
 FAILED = (S.STAGE1_FAILED, S.CORRIDOR_FAILED, S.FINAL_INFEASIBLE, S.EXECUTION_FAILED)

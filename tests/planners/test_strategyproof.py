@@ -13,7 +13,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import planners
-from aam_vcg_env import scenarios
+from planners import scenarios
 from planners.problem import reported_weights
 from planners.solver_cache import SolverCache
 from planners.strategyproof import ReferenceRange, allocate_in_range, reference_range

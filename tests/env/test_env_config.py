@@ -2,6 +2,8 @@
 
 Bad config values raise planners.ValidationError naming the field (DESIGN section 6); the
 documented defaults are what the environment uses; actions and report multipliers map both ways.
+
+Over 350 lines: one short test per config key and per codec direction (a table of cases).
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from aam_vcg_env.actions import ActionCodec
 from aam_vcg_env.config import default_config, make_config
 from aam_vcg_env.outcome_cache import problem_fingerprint
 from aam_vcg_env.rewards import ScaledUtilityReward, TruthfulGainReward, UtilityReward
-from aam_vcg_env.scenarios import compact
+from planners.scenarios import compact
 
 GRID = tuple(float(v) for v in np.logspace(-2, 2, 9))
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import planners
-from aam_vcg_env import scenarios
+from planners import scenarios
 from planners.initial_guess import bottleneck_point, initial_guess
 from planners.passing_orders import (
     MAX_ALL_AGENTS,

@@ -13,7 +13,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Polygon
 
-from aam_vcg_env.render import (
+from aam_vcg_env.rendering.scene import (
     CORRIDOR_WINDOW,
     Box,
     agent_color,
@@ -189,8 +189,3 @@ class Viewer:
 
     def close(self) -> None:
         self._renderer = None
-
-
-def render_frame(outcome: Outcome, step: int | None = None, width: int = 640, height: int = 480) -> np.ndarray:
-    """One RGB ``uint8`` frame ``(height, width, 3)`` of ``outcome`` at ``step`` (a fresh renderer)."""
-    return FrameRenderer(outcome.problem, outcome, width=width, height=height).render(step)

@@ -1,6 +1,8 @@
 """Bad input raises planners.ValidationError whose ``.field`` names the offending field (DESIGN section 6).
 
 Every check here is pure validation: no solver runs (``planners.run`` validates before solving).
+
+Over 350 lines: one case per validated field of the problem, the options and the multipliers.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ import pytest
 from conftest import make_agent
 
 import planners
-from aam_vcg_env import scenarios
+from planners import scenarios
 
 
 def nominal_dict() -> dict:
