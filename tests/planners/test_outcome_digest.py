@@ -32,13 +32,15 @@ KEYS = (
     "status",
 )
 #: computed on the code before the restructuring of issue 12, on this machine's build (numpy, CasADi 3.8.2
-#: with IPOPT/MUMPS and PIQP)
+#: with IPOPT/MUMPS and PIQP); P5 and P6 after the joint QP's PIQP regularization floor (1e-8) and P6's
+#: landing (they move on purpose: the joint QP is solved with another setting)
 NOMINAL_DIGESTS = {
     "P1": "0f00509872a7c3d20306c869218e41d02c8953565f686fb30dd4c16419f82c90",
     "P2": "fef140b56c68a602683b4f526163cd656b8aa35973a65a680c9da9af0a2d0531",
     "P3": "5ec252003b81f0f278757662412d0b227d18fef854896ae76e8965e460408e42",
     "P4": "6c090a5afc42d00ea956c0b22b887773dd7def4afc04617847d143d0351252d4",
-    "P5": "7a6d64198feeb5861899b4cda5d0a18de9e5cda6e0e1a6c5a5f6b486161f5b97",
+    "P5": "ba2d3cb40c0bef57506ec5b647f8810a6d5198528f779ebe505ad5e700ec35c0",
+    "P6": "7c9ca946b9bd6189a1c31a200ab5b1afbe8ad46f1dd1396f965f620260d6b568",
 }
 
 
