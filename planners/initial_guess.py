@@ -68,10 +68,14 @@ def _fastest_duration(problem: Problem, i: int) -> int:
     return int(np.ceil(1.5 * dist / (dyn.v_max * dyn.dt)))
 
 
+def landing_order(problem: Problem) -> tuple[int, ...]:
+    """Agents sorted by ``(landing_step, index)``: the order of the documented guess."""
+    return tuple(sorted(range(problem.n_agents), key=lambda i: (problem.agents[i].landing_step, i)))
+
+
 def guess_durations(problem: Problem) -> list[int]:
     """``D_i = min(L_i, ceil(1.5 d_i / (v_max dt)) + GUESS_STAGGER_STEPS * rank_i)``."""
-    order = sorted(range(problem.n_agents), key=lambda i: (problem.agents[i].landing_step, i))
-    rank = {agent: r for r, agent in enumerate(order)}
+    rank = {agent: r for r, agent in enumerate(landing_order(problem))}
     durations = []
     for i, agent in enumerate(problem.agents):
         fastest = _fastest_duration(problem, i)
@@ -115,11 +119,14 @@ def ordered_durations(problem: Problem, order) -> list[int]:
 
 def initial_guess(problem: Problem, order=None) -> tuple[np.ndarray, np.ndarray]:
     """``(states (N, T+1, 4), controls (N, T, 2))`` of the documented guess; with ``order`` (a
-    permutation of the agents, first to pass first) the start timed to cross in that order."""
+    permutation of the agents, first to pass first) the start timed to cross in that order. The
+    landing order's start *is* the documented guess, so a search over orders that contains the
+    landing order never ends above the single guess."""
     T, dt, dyn = problem.horizon, problem.dynamics.dt, problem.dynamics
     states = np.zeros((problem.n_agents, T + 1, 4))
     controls = np.zeros((problem.n_agents, T, 2))
-    durations = guess_durations(problem) if order is None else ordered_durations(problem, order)
+    legacy = order is None or tuple(order) == landing_order(problem)
+    durations = guess_durations(problem) if legacy else ordered_durations(problem, order)
     for i, (agent, duration) in enumerate(zip(problem.agents, durations, strict=True)):
         pos = smoothstep_positions(agent.x0[:2], agent.goal[:2], duration, T)
         pos = push_out_of_obstacles(pos, problem)

@@ -8,8 +8,9 @@ in what it tries. Option ``stage1_orders`` (:class:`planners.MechanismOptions`):
 
 - ``"guess"``: today's single documented start (:func:`planners.initial_guess.initial_guess`
   with no order); no search.
-- an integer ``K >= 1``: the landing order first (earliest landing step first, ties by index),
-  then the orders nearest to it: ascending number of pairwise swaps relative to the landing
+- an integer ``K >= 1``: the landing order first (earliest landing step first, ties by index;
+  its start is the documented guess itself, so ``K = 1`` runs what ``"guess"`` runs and a larger
+  ``K`` never ends above it), then the orders nearest to it: ascending number of pairwise swaps relative to the landing
   order (Kendall tau distance), ties lexicographic in landing ranks. ``K`` is capped at ``N!``.
 - ``"all"``: every permutation, in the same sequence (only for ``N <= MAX_ALL_AGENTS``).
 
@@ -27,6 +28,7 @@ from itertools import islice
 import numpy as np
 
 from planners.errors import ValidationError
+from planners.initial_guess import bottleneck_point, landing_order
 from planners.problem import Problem
 
 Order = tuple[int, ...]
@@ -35,11 +37,6 @@ Order = tuple[int, ...]
 MAX_ALL_AGENTS = 7
 #: extra orders a leave-one-out run tries, after its own candidates, before its pivot fails
 RETRY_ORDERS = 3
-
-
-def landing_order(problem: Problem) -> Order:
-    """Agents sorted by ``(landing_step, index)``: the order of today's documented guess."""
-    return tuple(sorted(range(problem.n_agents), key=lambda i: (problem.agents[i].landing_step, i)))
 
 
 def rank_permutations(n: int) -> Iterator[Order]:
@@ -66,8 +63,6 @@ def realized_order(problem: Problem, positions: np.ndarray) -> Order:
     """The order in which trajectories ``positions (N, T+1, 2)`` pass the bottleneck point
     (:func:`planners.initial_guess.bottleneck_point`): by the step of each agent's closest
     approach to it, ties by index."""
-    from planners.initial_guess import bottleneck_point
-
     distance = np.linalg.norm(positions - bottleneck_point(problem), axis=-1)
     closest = np.argmin(distance, axis=1)
     return tuple(int(a) for a in np.lexsort((np.arange(problem.n_agents), closest)))

@@ -75,7 +75,10 @@ def test_induced_orders_renumber_and_drop_duplicates():
 @pytest.mark.parametrize("problem", [NOMINAL, COMPACT3], ids=["nominal", "compact3"])
 def test_an_ordered_start_passes_the_bottleneck_in_that_order(problem):
     b = bottleneck_point(problem)
-    for order in candidate_orders(problem, "all"):
+    # the landing order's start is the documented guess (K = 1 runs what "guess" runs)
+    for a, b_ in zip(initial_guess(problem, landing_order(problem)), initial_guess(problem), strict=True):
+        assert np.array_equal(a, b_)
+    for order in candidate_orders(problem, "all")[1:]:
         states, _ = initial_guess(problem, order)
         closest = [int(np.argmin(np.linalg.norm(s[:, :2] - b, axis=1))) for s in states]
         # the step each agent comes closest to the bottleneck, in the order asked for
@@ -88,8 +91,8 @@ def test_the_search_keeps_the_lowest_reported_social_cost():
     runs = {s: planners.run(COMPACT3, lam, "P1", stage1_orders=s) for s in ("guess", 1, "all")}
     assert all(o.ok for o in runs.values())
     cost = {s: float(np.sum(o.reported_cost)) for s, o in runs.items()}
-    # every candidate of K = 1 is among "all"'s, and the guess's order is the landing order's basin
-    assert cost["all"] <= cost[1] * (1 + 1e-12)
+    # K = 1 is the documented guess; "all" contains it, so the search never ends above it
+    assert cost[1] == cost["guess"] and cost["all"] <= cost["guess"]
     assert runs["all"].allocation.candidates == 6 and runs["guess"].allocation.candidates == 1
     assert runs["guess"].to_dict()["stage1_order"] is None
     assert tuple(runs["all"].to_dict()["stage1_order"]) in candidate_orders(COMPACT3, "all")
