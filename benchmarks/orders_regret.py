@@ -33,6 +33,8 @@ def main() -> None:
     parser.add_argument("--misreport", type=float, default=100.0)
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
+    # the commit of the code this process imports (taken now: HEAD may move while it runs)
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
     rows = []
     for seed in (int(s) for s in args.seeds.split(",")):
         problem, liar = montecarlo_case(seed)
@@ -65,7 +67,6 @@ def main() -> None:
                 flush=True,
             )
     if args.json:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
         with open(args.json, "w") as f:
             json.dump({"commit": commit, "date": time.strftime("%Y-%m-%d"), "rows": rows}, f, indent=1)
 

@@ -47,6 +47,7 @@ def main() -> None:
     parser.add_argument("--stage1-orders", default=None, help="guess, all or K (default: the planner's)")
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
     problem = scenarios.get(args.scenario, **({"n_agents": args.agents} if args.agents else {}))
     options = {} if args.stage1_orders is None else {"stage1_orders": parse_orders(args.stage1_orders)}
     result = {"scenario": args.scenario, "n_agents": problem.n_agents, "options": options}
@@ -58,9 +59,7 @@ def main() -> None:
     result["ratio_P6_over_P4"] = ratio
     print(f"P6 / P4 per step (after the first): {ratio:.3f}")
     if args.json:
-        result["commit"] = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True
-        ).stdout.strip()
+        result["commit"] = commit
         result["date"] = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
         with open(args.json, "w") as f:
             json.dump(result, f, indent=1)
