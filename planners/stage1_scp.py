@@ -226,14 +226,36 @@ class CentralSCP:
             return z, np.inf, failure
         return x[: len(z)], float(x[len(z) :].max(initial=0.0)), ""
 
+    def _violation(self, problem: Problem, params: np.ndarray, z: np.ndarray) -> float:
+        """The largest separation-row violation ``max(d - h(z), 0)`` at ``z`` (m)."""
+        _, A, lower = self._qp_data(z, params, self._directions(problem, z))
+        rows = np.asarray(A @ ca.DM(z)).ravel()[self._n_dynamics :]
+        return float(np.max(np.asarray(lower).ravel() - rows, initial=0.0))
+
+    def _last_feasible(self, problem, params, z, iterations, feasible, feasible_iteration, z0, status):
+        """``(z, status)`` to return from a failed solve: the last feasible iterate (iteration 0 is the
+        guess), else the guess ``z0``."""
+        if feasible is not z and self._violation(problem, params, z) <= self.settings.feasibility_tol:
+            feasible, feasible_iteration = z, iterations  # the last QP's output (not checked in the loop)
+        if feasible is None:
+            return z0, f"{status}; returned the guess (no feasible iterate)"
+        return feasible, f"{status}; returned last feasible iterate {feasible_iteration}"
+
     def solve(
         self,
         problem: Problem,
         weights: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
         guess: TrajectorySet,
     ) -> Stage1Result:
-        """Iterate QPs from ``guess`` until the cost and the step settle."""
-        lbz, ubz, z, params = central_start(self.layout, problem, weights, guess)
+        """Iterate QPs from ``guess`` until the cost and the step settle.
+
+        On success the converged iterate is returned. On failure (a QP fails, or the iteration
+        limit) the *last feasible iterate* is returned (every separation row within
+        ``feasibility_tol``), or the guess when none was, and the status says which, so that a
+        fallback started from it stays in the same basin."""
+        lbz, ubz, z0, params = central_start(self.layout, problem, weights, guess)
+        z = z0
+        feasible, feasible_iteration = None, -1  # the last iterate found feasible, and its iteration
         hessian = self._hessian(params)
         upper = np.concatenate([np.zeros(self._n_dynamics), np.full(self._n_rows - self._n_dynamics, np.inf)])
         settings = self.settings
@@ -245,6 +267,10 @@ class CentralSCP:
         for iterations in range(1, settings.max_iterations + 1):
             q, A, lower = self._qp_data(z, params, self._directions(problem, z))
             lower = np.concatenate([np.zeros(self._n_dynamics), np.asarray(lower).ravel()])
+            # rows linearized at z evaluate exactly at z: A z - lower = h(z) - d on the separation rows
+            violation = np.maximum(lower - np.asarray(A @ ca.DM(z)).ravel(), 0.0)[self._n_dynamics :]
+            if violation.max(initial=0.0) <= settings.feasibility_tol:
+                feasible, feasible_iteration = z, iterations - 1
             sol = qp(h=hessian, g=q, a=A, lba=lower, uba=upper, lbx=lbz, ubx=ubz, x0=z)
             z_new, retried = np.asarray(sol["x"]).ravel(), False
             failure = qp_failure(qp, z_new)
@@ -255,8 +281,6 @@ class CentralSCP:
                 failure = f"{failure}; coarse retry {coarse_failure}" if coarse_failure else ""
                 coarse_steps, retried = coarse_steps + 1, True
             if failure:
-                # rows linearized at z evaluate exactly at z: A z - lower = h(z) - d on the separation rows
-                violation = np.maximum(lower - np.asarray(A @ ca.DM(z)).ravel(), 0.0)[self._n_dynamics :]
                 if violation.max(initial=0.0) <= settings.feasibility_tol:  # a feasible iterate: give up
                     status = f"qp_failed ({failure}) at iteration {iterations}"
                     break
@@ -284,6 +308,8 @@ class CentralSCP:
                 notes += [f"{coarse_steps} fine QPs retried coarse"] * bool(coarse_steps)
                 status, success = "converged" + (f" ({', '.join(notes)})" if notes else ""), True
                 break
+        if not success:
+            z, status = self._last_feasible(problem, params, z, iterations, feasible, feasible_iteration, z0, status)
         seconds = time.perf_counter() - started
         states, controls = self.layout.split(z)
         true_objective = total_cost(problem, weights, TrajectorySet(states, controls))

@@ -1,0 +1,50 @@
+"""The SCP Stage 1 on its own: what it returns when it fails (the contract the IPOPT fallback
+relies on) and how its separation rows are screened."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from aam_vcg_env import scenarios
+from planners.initial_guess import initial_guess
+from planners.problem import reported_weights
+from planners.results import TrajectorySet
+from planners.safety import pairwise_min_distance
+from planners.stage1 import CentralShape, central_start
+from planners.stage1_scp import CentralSCP, SCPSettings
+
+
+@pytest.fixture(scope="module")
+def compact2():
+    problem = scenarios.get("compact", n_agents=2)
+    weights = [reported_weights(a, (1.0, 1.0)) for a in problem.agents]
+    shape = CentralShape(problem.n_agents, problem.horizon, len(problem.obstacles), problem.dynamics.dt)
+    return problem, weights, shape
+
+
+def test_hitting_the_iteration_limit_returns_the_last_feasible_iterate(compact2):
+    problem, weights, shape = compact2
+    guess = TrajectorySet(*initial_guess(problem))
+    result = CentralSCP(shape, SCPSettings(max_iterations=2)).solve(problem, weights, guess)
+    assert not result.record.success
+    assert result.record.return_status == "max_iterations; returned last feasible iterate 2"
+    states = result.trajectories.states
+    assert pairwise_min_distance(states[..., :2]) >= 2 * problem.radius + problem.separation_margin - 1e-4
+    assert not np.array_equal(states, guess.states)  # an iterate, not the guess
+
+
+def test_without_a_feasible_iterate_the_guess_is_returned(compact2):
+    """Agents guessed on top of each other: the only step taken is elastic and still infeasible."""
+    problem, weights, shape = compact2
+    states, controls = (a.copy() for a in initial_guess(problem))
+    states[1, 1:-1], controls[1] = states[0, 1:-1], controls[0]
+    guess = TrajectorySet(states, controls)
+    scp = CentralSCP(shape, SCPSettings(max_iterations=1))
+    result = scp.solve(problem, weights, guess)
+    assert not result.record.success
+    if "returned the guess" in result.record.return_status:
+        _, _, z0, _ = central_start(scp.layout, problem, weights, guess)  # the guess clipped into the bounds
+        np.testing.assert_array_equal(result.trajectories.states, scp.layout.split(z0)[0])
+    else:  # the elastic step happened to land on a feasible point: then it is that iterate
+        assert result.record.return_status.endswith("returned last feasible iterate 1")
