@@ -12,9 +12,8 @@ inner convex approximation of the feasible set (the convex-concave procedure). E
 
 therefore returns a trajectory that satisfies the *original* constraints, the cost decreases
 monotonically from the first feasible iterate, and the fixed points are KKT points of the
-Stage-1 NLP (Lipp and Boyd 2016; Morgan, Chung and Hadaegh 2014 use it for swarms). Every
-QP has the same sparsity, so one PIQP solver is built per shape and the matrices are passed
-per call. Same interface as :class:`planners.stage1.CentralNLP`.
+Stage-1 NLP (Lipp and Boyd 2016; Morgan, Chung and Hadaegh 2014 use it for swarms). Same
+interface as :class:`planners.stage1.CentralNLP`.
 
 With ``shape.inter_sample`` the sampled rows are replaced by inter-sample rows (see
 :mod:`planners.stage1`): each interval's relative Bezier control points must lie beyond
@@ -22,50 +21,52 @@ With ``shape.inter_sample`` the sampled rows are replaced by inter-sample rows (
 QP, not linearized). Any fixed direction certifies the interval, so this is again an inner
 approximation: the iterates stay continuous-time separated and the cost decreases; the fixed
 points need not be KKT points of the NLP's form (whose direction is the curve's midpoint).
+
+**Screening (check-and-add).** In a queue only neighbours come close, yet there are
+``N(N-1)/2`` pairs at every step. Each QP carries only the rows of the items (pair or obstacle,
+step; :mod:`planners.scp_rows`) whose margin at ``z^l`` is at most ``screen_margin``; after the
+QP every item's row (linearized at ``z^l``) is evaluated at the solution, the violated ones are
+added and the QP is solved again. The accepted QP solution therefore satisfies *every* row of the
+full QP, so it is the full QP's solution (optimal for a relaxation and feasible for the original)
+and exactly as safe; the iterates are those of the unscreened SCP up to the QP tolerance.
+
+**Extrapolation.** Where the cost is flat along a contact the tangent steps crawl (each can only
+slide along the current normal). Any unit direction gives an inner approximation, so in the fine
+phase a trial QP uses the directions at an extrapolated point and is kept only if it lowers the
+cost (:class:`SCPSettings`).
+
+The matrices are built numerically (:mod:`planners.central_qp`) and the QPs are solved through
+PIQP's own API (:mod:`planners.piqp_qp`), which keeps its setup while the row set is unchanged.
 """
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import dataclass
 
-import casadi as ca
 import numpy as np
+import scipy.sparse as sp
 
+from planners.bounds import trajectory_bounds
+from planners.central_qp import cost_matrices, dynamics_matrix
 from planners.layout import TrajectoryLayout
-from planners.problem import Dynamics, Problem
+from planners.piqp_qp import PiqpQP, QPSolution
+from planners.problem import Problem
 from planners.results import SolveRecord, Stage1Result, TrajectorySet
-from planners.safety import bezier_control_points, separating_direction
-from planners.stage1 import CentralShape, CentralSymbols, central_start, total_cost
-from planners.symbolic import (
-    bezier_points,
-    dynamics_rows,
-    select,
-)
+from planners.scp_rows import SeparationRows
+from planners.stage1 import CentralShape, total_cost
 
+# PIQP's regularization floor 1e-8 instead of its 1e-10: the separation rows of consecutive steps
+# are nearly parallel and a x100 report scales the Hessian unevenly, and with the default floor
+# the KKT factorization stalls to the iteration limit (measured: paper-scaling N = 4 truthful
+# and N = 5 with the nominal misreport fail at the first QP or hit the SCP limit; with 1e-8
+# they converge, and the Monte Carlo cases need fewer PIQP iterations; 1e-7 fails more often)
+_REG_LOWER_LIMIT = 1e-8
+_QP_MAX_ITER = 500
+_TRIAL_MAX_ITER = 100
 
-def qp_status(qp: ca.Function) -> str:
-    """PIQP's return status of the last call of ``qp``."""
-    return str(qp.stats().get("return_status", "unknown"))
-
-
-def qp_failure(qp: ca.Function, x: np.ndarray) -> str:
-    """Why the last call of ``qp`` (returning ``x``) is unusable, or "" when it solved."""
-    return "" if qp.stats().get("success", False) and np.all(np.isfinite(x)) else qp_status(qp)
-
-
-def _piqp_options(eps: float) -> dict:
-    # regularization floor 1e-8 instead of PIQP's 1e-10: the separation rows of consecutive steps
-    # are nearly parallel and a x100 report scales the Hessian unevenly, and with the default floor
-    # the KKT factorization stalls to the iteration limit (measured: paper-scaling N = 4 truthful
-    # and N = 5 with the nominal misreport fail at the first QP or hit the SCP limit; with 1e-8
-    # they converge, and the Monte Carlo cases need fewer PIQP iterations; 1e-7 fails more often)
-    piqp = {"verbose": False, "eps_abs": eps, "eps_rel": eps / 10, "max_iter": 500, "reg_lower_limit": 1e-8}
-    return {"error_on_fail": False, "print_time": False, "piqp": piqp}
-
-
-#: tiny regularization inside the distance, so its gradient exists at coincident points
-_DISTANCE_EPS = 1e-12
+_log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -82,6 +83,16 @@ class SCPSettings:
     per metre in the normalized cost (``c J(z) + rho 1's``), so it is always feasible; ``rho``
     grows by ``elastic_growth`` after each elastic QP that still needs slack. A step whose slack
     is zero lands on a feasible iterate (the tangent rows are an inner approximation).
+
+    Screening: a QP carries the rows of items with margin ``<= screen_margin`` (m) at the
+    iterate (``inf``: every row, the unscreened SCP); rows it left out that the solution violates
+    by more than ``add_tol`` (m) are added and the QP re-solved. ``kkt`` is PIQP's KKT backend.
+
+    Extrapolation (fine phase): the rows ``n'Q^m(z) >= d`` are an inner approximation for *any*
+    unit directions ``n``, so a trial QP takes them from ``z^l + beta (z^l - z^{l-1})``; it is kept
+    when its cost is below ``J(z^l)`` (then ``beta`` doubles, up to ``extrapolation_max``), else the
+    plain step is taken and ``beta`` resets to ``extrapolation`` (0: off). Every kept iterate is
+    feasible and the cost still decreases monotonically; convergence is only declared on a plain step.
     """
 
     max_iterations: int = 40
@@ -93,6 +104,22 @@ class SCPSettings:
     elastic_penalty: float = 1e2
     elastic_growth: float = 10.0
     feasibility_tol: float = 1e-4  # m: well inside the margin delta, above the coarse QP residuals
+    screen_margin: float = 1.0
+    add_tol: float = 1e-6
+    kkt: str = "sparse_ldlt"
+    extrapolation: float = 1.0
+    extrapolation_max: float = 8.0
+
+
+@dataclass(frozen=True)
+class _Step:
+    """One accepted QP step: the new iterate, the largest slack it needs (0 unless elastic),
+    PIQP's failure (or ""), and the QPs it took (check-and-add rounds)."""
+
+    z: np.ndarray
+    slack: float
+    failure: str
+    solves: int
 
 
 class CentralSCP:
@@ -101,145 +128,60 @@ class CentralSCP:
     def __init__(self, shape: CentralShape, settings: SCPSettings | None = None) -> None:
         self.shape = shape
         self.settings = settings = settings or SCPSettings()
-        n, T = shape.n_agents, shape.horizon
-        self.layout = TrajectoryLayout(n, T)
-        sym = CentralSymbols.build(self.layout, shape.n_obstacles)
-        z, params, centers, clearances, pair_distance = (
-            sym.z,
-            sym.params,
-            sym.centers,
-            sym.clearances,
-            sym.pair_distance,
-        )
-        s_idx, u_idx = self.layout.state_index, self.layout.control_index
-        f = sym.cost_scale * sym.cost
+        self.layout = TrajectoryLayout(shape.n_agents, shape.horizon)
+        self.rows = SeparationRows(self.layout, shape.n_obstacles, shape.dt, shape.inter_sample)
+        qp = {"max_iter": _QP_MAX_ITER, "reg_lower_limit": _REG_LOWER_LIMIT, "kkt": settings.kkt}
+        self._coarse_qp = PiqpQP(settings.coarse_eps, **qp)
+        self._fine_qp = PiqpQP(settings.fine_eps, **qp)
+        self._elastic_qp = PiqpQP(settings.coarse_eps, **qp)
+        # an extrapolated step is only a trial: one that PIQP cannot solve quickly is dropped
+        self._trial_qp = PiqpQP(settings.fine_eps, **{**qp, "max_iter": _TRIAL_MAX_ITER})
+        self.qp_solves = 0  # QPs solved over the life of this solver (profiling)
 
-        dynamics = ca.vertcat(*[dynamics_rows(z, s_idx[i], u_idx[i], Dynamics(dt=shape.dt)) for i in range(n)])
-        self._n_dynamics = dynamics.shape[0]
-        z_lin = ca.SX.sym("z_lin", self.layout.size)  # the linearization point z^l
-        H, grad = ca.hessian(f, z)  # f is quadratic: f(z) = z'Hz/2 + q'z + const
-        q = ca.substitute(grad - H @ z, z, ca.DM.zeros(z.shape))
-        n_curves = T * (n * (n - 1) // 2 + n * shape.n_obstacles) if shape.inter_sample else 0
-        self._directions_sym = ca.SX.sym("directions", 2, n_curves)
-        if shape.inter_sample:
-            jac_rows, lower = self._interval_rows(z, centers, clearances, pair_distance)
-        else:
-            distance, required = [], []  # h(z) and the distance d it must keep
-            for k in range(1, T + 1):
-                p = [select(z, s_idx[i, k, :2]) for i in range(n)]
-                for i in range(n):
-                    for j in range(i + 1, n):
-                        distance.append(ca.sqrt(ca.sumsqr(p[i] - p[j]) + _DISTANCE_EPS))
-                        required.append(pair_distance)
-                    for o in range(shape.n_obstacles):
-                        distance.append(ca.sqrt(ca.sumsqr(p[i] - centers[:, o]) + _DISTANCE_EPS))
-                        required.append(clearances[o])
-            h, d = ca.vertcat(*distance), ca.vertcat(*required)
-            jac_rows = ca.jacobian(h, z)
-            # tangent halfspaces: h(z^l) + J(z^l)(z - z^l) >= d   <=>   J(z^l) z >= d - h(z^l) + J(z^l) z^l
-            lower = ca.substitute(d - h + jac_rows @ z, z, z_lin)
-        A = ca.vertcat(ca.jacobian(dynamics, z), jac_rows)
-        A_lin = ca.substitute(A, z, z_lin)
-        inputs = [z_lin, params, self._directions_sym]
-        self._qp_data = ca.Function("stage1_qp_data", inputs, [ca.densify(q), A_lin, lower])
-        self._hessian = ca.Function("stage1_hessian", [params], [H])
-        self._objective = ca.Function("stage1_objective", [z, params], [f])
-        sparsity = {"h": H.sparsity(), "a": A.sparsity()}
-        coarse, fine = (_piqp_options(eps) for eps in (settings.coarse_eps, settings.fine_eps))
-        self._coarse_qp = ca.conic("stage1_qp_coarse", "piqp", sparsity, coarse)
-        self._fine_qp = ca.conic("stage1_qp_fine", "piqp", sparsity, fine)
-        self._n_rows = A.shape[0]
-        # the elastic QP over [z; s]: A_el = [[A_dyn, 0], [A_sep, I]], H_el = blkdiag(H, 0)
-        n_sep = self._n_rows - self._n_dynamics
-        self._slack_columns = ca.vertcat(ca.DM(self._n_dynamics, n_sep), ca.DM.eye(n_sep))
-        self._slack_hessian = ca.DM(n_sep, n_sep)
-        elastic = {
-            "h": ca.diagcat(H, self._slack_hessian).sparsity(),
-            "a": ca.horzcat(A, self._slack_columns).sparsity(),
-        }
-        self._elastic_qp = ca.conic("stage1_qp_elastic", "piqp", elastic, coarse)
+    def _qp(
+        self, qp: PiqpQP, data: dict, G: sp.csc_matrix, lower: np.ndarray, penalty: float | None
+    ) -> tuple[np.ndarray, float, QPSolution]:
+        """One QP with the rows ``G z >= lower``; with a ``penalty`` the elastic QP over ``[z; s]``
 
-    def _interval_rows(self, z, centers, clearances, pair_distance) -> tuple[ca.SX, ca.SX]:
-        """Inter-sample rows with the separating directions fixed per iterate (a parameter).
+            min c J(z) + rho 1's   s.t.  D z = 0,  G z + s >= lower,  s >= 0, bounds on z
 
-        For each relative curve (pair, or agent minus obstacle centre) on interval ``k`` with
-        control points ``Q^m(z)`` and the direction ``n^l`` given for the iterate ``z^l``, the rows
-        ``n^l' Q^m(z) >= distance`` are linear in ``z`` and a *restriction* of continuous-time
-        separation (any fixed direction certifies the interval). ``n^l`` is the best separating
-        direction of ``Q^m(z^l)`` (:func:`planners.safety.separating_direction`, computed in
-        :meth:`_directions`): if ``z^l`` is separated with margin by any direction, it is by
-        ``n^l``, so ``z^l`` is feasible for the next QP, every iterate is continuous-time separated
-        and the cost decreases from the first separated iterate, as with the tangent halfspaces.
-        Returns the row Jacobian (a function of the directions) and the lower bounds.
-        """
-        n, T, dt = self.shape.n_agents, self.shape.horizon, self.shape.dt
-        s_idx = self.layout.state_index
+        Returns ``z``, the largest slack and PIQP's solution."""
+        self.qp_solves += 1
+        h_u = np.full(len(lower), np.inf)
+        P, c, D, x_l, x_u = data["P"], data["q"], data["D"], data["lbz"], data["ubz"]
+        n, m = len(c), G.shape[0]
+        if penalty is not None:
+            P = sp.block_diag([P, sp.csc_matrix((m, m))], format="csc")
+            c = np.concatenate([c, np.full(m, penalty)])
+            D = sp.hstack([D, sp.csc_matrix((D.shape[0], m))], format="csc")
+            G = sp.hstack([G, sp.identity(m, format="csc")], format="csc")
+            x_l, x_u = np.concatenate([x_l, np.zeros(m)]), np.concatenate([x_u, np.full(m, np.inf)])
+        sol = qp.solve(P, c, D, data["b"], G, lower, h_u, x_l, x_u)
+        slack = float(sol.x[n:].max(initial=0.0)) if sol.solved else np.inf
+        return sol.x[:n], slack, sol
 
-        rows, entries = [], []  # entries: (k, i, j, -1) for a pair, (k, i, -1, o) for an obstacle
-        for k in range(T):
-            now = [bezier_points(z, s_idx[i], k, dt) for i in range(n)]
-            for i in range(n):
-                for j in range(i + 1, n):
-                    normal = self._directions_sym[:, len(entries)]
-                    entries.append((k, i, j, -1))
-                    rows += [ca.dot(normal, b - a) - pair_distance for a, b in zip(now[i], now[j], strict=True)]
-                for o in range(self.shape.n_obstacles):
-                    normal = self._directions_sym[:, len(entries)]
-                    entries.append((k, i, -1, o))
-                    rows += [ca.dot(normal, p - centers[:, o]) - clearances[o] for p in now[i]]
-        self._entries = np.array(entries, dtype=int).reshape(-1, 4)
-        rows = ca.vertcat(*rows)  # affine in z: J(n) z + c(n) >= 0
-        return ca.jacobian(rows, z), -ca.substitute(rows, z, ca.DM.zeros(z.shape))
+    def _step(self, problem, data, directions, required, active, qp: PiqpQP, penalty: float | None) -> _Step:
+        """The QP at the current iterate with the rows of ``active`` (a mask, grown in place), and
+        check-and-add: rows left out that the solution violates are added and the QP re-solved."""
+        solves = 0
+        while True:
+            items = np.flatnonzero(active)
+            G, lower = self.rows.rows(problem, items, directions, required)
+            z, slack, sol = self._qp(qp, data, G, lower, penalty)
+            solves += 1
+            if not sol.solved:
+                return _Step(z, np.inf, sol.status, solves)
+            margins = self.rows.margins(self.rows.relative(problem, z), directions, required)
+            missing = (margins < -self.settings.add_tol) & ~active
+            if not missing.any():
+                return _Step(z, slack, "", solves)
+            active |= missing
 
-    def _directions(self, problem: Problem, z: np.ndarray) -> np.ndarray:
-        """``(2, n_curves)``: the best separating direction of every relative curve at ``z``."""
-        if not self.shape.inter_sample:
-            return np.zeros((2, 0))
-        states, _ = self.layout.split(z)
-        ctrl = bezier_control_points(states, self.shape.dt)  # (N, T, 3, 2)
-        k, i, j, o = self._entries.T
-        pair = j >= 0
-        relative = np.empty((len(k), 3, 2))
-        relative[pair] = ctrl[j[pair], k[pair]] - ctrl[i[pair], k[pair]]
-        if (~pair).any():
-            centers = np.array([obs.center for obs in problem.obstacles])
-            relative[~pair] = ctrl[i[~pair], k[~pair]] - centers[o[~pair]][:, None, :]
-        return separating_direction(relative).T
-
-    def _elastic_step(self, z, hessian, q, A, lower, upper, lbz, ubz, violation, penalty):
-        """One elastic QP ``min c J(z) + rho 1's  s.t.  A_dyn z = 0, A_sep z + s >= lower, s >= 0``.
-
-        Returns the new ``z``, the largest slack it still needs and a failure message (or "")."""
-        n_sep = len(violation)
-        sol = self._elastic_qp(
-            h=ca.diagcat(hessian, self._slack_hessian),
-            g=np.concatenate([np.asarray(q).ravel(), np.full(n_sep, penalty)]),
-            a=ca.horzcat(A, self._slack_columns),
-            lba=lower,
-            uba=upper,
-            lbx=np.concatenate([lbz, np.zeros(n_sep)]),
-            ubx=np.concatenate([ubz, np.full(n_sep, np.inf)]),
-            x0=np.concatenate([z, violation]),
-        )
-        x = np.asarray(sol["x"]).ravel()
-        if failure := qp_failure(self._elastic_qp, x):
-            return z, np.inf, failure
-        return x[: len(z)], float(x[len(z) :].max(initial=0.0)), ""
-
-    def _violation(self, problem: Problem, params: np.ndarray, z: np.ndarray) -> float:
-        """The largest separation-row violation ``max(d - h(z), 0)`` at ``z`` (m)."""
-        _, A, lower = self._qp_data(z, params, self._directions(problem, z))
-        rows = np.asarray(A @ ca.DM(z)).ravel()[self._n_dynamics :]
-        return float(np.max(np.asarray(lower).ravel() - rows, initial=0.0))
-
-    def _last_feasible(self, problem, params, z, iterations, feasible, feasible_iteration, z0, status):
-        """``(z, status)`` to return from a failed solve: the last feasible iterate (iteration 0 is the
-        guess), else the guess ``z0``."""
-        if feasible is not z and self._violation(problem, params, z) <= self.settings.feasibility_tol:
-            feasible, feasible_iteration = z, iterations  # the last QP's output (not checked in the loop)
-        if feasible is None:
-            return z0, f"{status}; returned the guess (no feasible iterate)"
-        return feasible, f"{status}; returned last feasible iterate {feasible_iteration}"
+    def _margins(self, problem: Problem, z: np.ndarray, required: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(directions, margins)`` of every item at ``z``: the full separation check."""
+        relative = self.rows.relative(problem, z)
+        directions = self.rows.directions(relative)
+        return directions, self.rows.margins(relative, directions, required)
 
     def solve(
         self,
@@ -253,65 +195,106 @@ class CentralSCP:
         limit) the *last feasible iterate* is returned (every separation row within
         ``feasibility_tol``), or the guess when none was, and the status says which, so that a
         fallback started from it stays in the same basin."""
-        lbz, ubz, z0, params = central_start(self.layout, problem, weights, guess)
-        z = z0
-        feasible, feasible_iteration = None, -1  # the last iterate found feasible, and its iteration
-        hessian = self._hessian(params)
-        upper = np.concatenate([np.zeros(self._n_dynamics), np.full(self._n_rows - self._n_dynamics, np.inf)])
-        settings = self.settings
+        settings, layout = self.settings, self.layout
+        lbz, ubz = trajectory_bounds(layout, problem.agents, problem.dynamics)
+        z0 = np.clip(layout.pack(guess.states, guess.controls), lbz, ubz)
+        scale = 1.0 / max(total_cost(problem, weights, guess), 1.0)  # the cost of order one at the start
+        P, q = cost_matrices(layout, problem, weights, scale)
+        D = dynamics_matrix(layout, problem.dynamics)
+        data = {"P": P, "q": q, "D": D, "b": np.zeros(D.shape[0]), "lbz": lbz, "ubz": ubz}
+        required = self.rows.required(problem)
+
+        def objective(z: np.ndarray) -> float:
+            return scale * total_cost(problem, weights, TrajectorySet(*layout.split(z)))
+
         started = time.perf_counter()
-        objective, status, success, iterations = np.inf, "max_iterations", False, 0
+        z, value = z0, np.inf
+        feasible, feasible_iteration = None, -1  # the last iterate found feasible, and its iteration
+        status, success, iterations = "max_iterations", False, 0
         qp = self._coarse_qp
-        positions = self.layout.state_index[..., :2].ravel()
-        penalty, coarse_steps, elastic_steps = settings.elastic_penalty, 0, 0
+        previous, beta = None, settings.extrapolation
+        positions = layout.state_index[..., :2].ravel()
+        penalty, coarse_steps, elastic_steps, solves = settings.elastic_penalty, 0, 0, 0
         for iterations in range(1, settings.max_iterations + 1):
-            q, A, lower = self._qp_data(z, params, self._directions(problem, z))
-            lower = np.concatenate([np.zeros(self._n_dynamics), np.asarray(lower).ravel()])
-            # rows linearized at z evaluate exactly at z: A z - lower = h(z) - d on the separation rows
-            violation = np.maximum(lower - np.asarray(A @ ca.DM(z)).ravel(), 0.0)[self._n_dynamics :]
-            if violation.max(initial=0.0) <= settings.feasibility_tol:
+            directions, margins = self._margins(problem, z, required)
+            if margins.min(initial=np.inf) >= -settings.feasibility_tol:
                 feasible, feasible_iteration = z, iterations - 1
-            sol = qp(h=hessian, g=q, a=A, lba=lower, uba=upper, lbx=lbz, ubx=ubz, x0=z)
-            z_new, retried = np.asarray(sol["x"]).ravel(), False
-            failure = qp_failure(qp, z_new)
-            if failure and qp is self._fine_qp:  # a fine QP that stalls: take this step coarse
-                sol = self._coarse_qp(h=hessian, g=q, a=A, lba=lower, uba=upper, lbx=lbz, ubx=ubz, x0=z)
-                z_new = np.asarray(sol["x"]).ravel()
-                coarse_failure = qp_failure(self._coarse_qp, z_new)
-                failure = f"{failure}; coarse retry {coarse_failure}" if coarse_failure else ""
-                coarse_steps, retried = coarse_steps + 1, True
-            if failure:
-                if violation.max(initial=0.0) <= settings.feasibility_tol:  # a feasible iterate: give up
-                    status = f"qp_failed ({failure}) at iteration {iterations}"
-                    break
-                z_new, slack, elastic_failure = self._elastic_step(
-                    z, hessian, q, A, lower, upper, lbz, ubz, violation, penalty
+            active = margins <= settings.screen_margin
+            if settings.extrapolation and previous is not None and feasible is z and qp is self._fine_qp:
+                # an inner approximation for any unit directions: take them from z + beta (z - z_prev)
+                ahead = self.rows.directions(self.rows.relative(problem, z + beta * (z - previous)))
+                ahead_active = (
+                    self.rows.margins(self.rows.relative(problem, z), ahead, required) <= settings.screen_margin
                 )
-                if elastic_failure:
-                    status = f"qp_failed ({failure}; elastic {elastic_failure}) at iteration {iterations}"
+                trial = self._step(problem, data, ahead, required, ahead_active, self._trial_qp, None)
+                solves += trial.solves
+                trial_value = objective(trial.z) if not trial.failure else np.inf
+                if trial_value < value:
+                    _log.debug(
+                        "iteration %d: extrapolated step (beta %g) taken, J %.12f", iterations, beta, trial_value
+                    )
+                    previous, z, value = z, trial.z, trial_value
+                    beta = min(2 * beta, settings.extrapolation_max)
+                    continue
+                _log.debug(
+                    "iteration %d: extrapolated step (beta %g) dropped, J %.12f %s",
+                    iterations,
+                    beta,
+                    trial_value,
+                    trial.failure,
+                )
+                beta = settings.extrapolation
+            step, retried = self._step(problem, data, directions, required, active, qp, None), False
+            if step.failure and qp is self._fine_qp:  # a fine QP that stalls: take this step coarse
+                retry = self._step(problem, data, directions, required, active, self._coarse_qp, None)
+                failure = f"{step.failure}; coarse retry {retry.failure}" if retry.failure else ""
+                step, coarse_steps, retried = (
+                    _Step(retry.z, retry.slack, failure, step.solves + retry.solves),
+                    coarse_steps + 1,
+                    True,
+                )
+            solves += step.solves
+            if step.failure:
+                if feasible is z:  # a feasible iterate: give up
+                    status = f"qp_failed ({step.failure}) at iteration {iterations}"
+                    break
+                elastic = self._step(problem, data, directions, required, active, self._elastic_qp, penalty)
+                solves += elastic.solves
+                if elastic.failure:
+                    status = f"qp_failed ({step.failure}; elastic {elastic.failure}) at iteration {iterations}"
                     break
                 elastic_steps += 1
-                if slack > settings.feasibility_tol:
+                if elastic.slack > settings.feasibility_tol:
                     penalty *= settings.elastic_growth
-                z, objective = z_new, float(self._objective(z_new, params))
+                z, value = elastic.z, objective(elastic.z)
                 continue
-            new_objective = float(self._objective(z_new, params))
-            change = abs(objective - new_objective) / max(1.0, abs(new_objective))
-            step = float(np.max(np.abs(z_new[positions] - z[positions])))
-            z, objective = z_new, new_objective
+            new_value = objective(step.z)
+            change = abs(value - new_value) / max(1.0, abs(new_value))
+            moved = float(np.max(np.abs(step.z[positions] - z[positions])))
+            previous, z, value = z, step.z, new_value
+            _log.debug(
+                "iteration %d: %s step J %.12f change %.1e moved %.1e, %d QPs, %d of %d rows",
+                *(iterations, "coarse" if qp is self._coarse_qp else "fine", new_value, change, moved),
+                *(step.solves, active.sum(), active.size),
+            )
             if qp is self._coarse_qp:
                 if change <= settings.switch_rtol:
                     qp = self._fine_qp
                 continue
-            if change <= settings.rtol and step <= settings.step_tol and not retried:
+            if change <= settings.rtol and moved <= settings.step_tol and not retried:
                 notes = [f"{elastic_steps} elastic QPs"] * bool(elastic_steps)
                 notes += [f"{coarse_steps} fine QPs retried coarse"] * bool(coarse_steps)
                 status, success = "converged" + (f" ({', '.join(notes)})" if notes else ""), True
                 break
         if not success:
-            z, status = self._last_feasible(problem, params, z, iterations, feasible, feasible_iteration, z0, status)
+            if feasible is not z and self._margins(problem, z, required)[1].min() >= -settings.feasibility_tol:
+                feasible, feasible_iteration = z, iterations  # the last QP's output (not checked in the loop)
+            if feasible is None:
+                z, status = z0, f"{status}; returned the guess (no feasible iterate)"
+            else:
+                z, status = feasible, f"{status}; returned last feasible iterate {feasible_iteration}"
         seconds = time.perf_counter() - started
-        states, controls = self.layout.split(z)
+        states, controls = layout.split(z)
         true_objective = total_cost(problem, weights, TrajectorySet(states, controls))
         record = SolveRecord("stage1", success, status, iterations, seconds)
         return Stage1Result(TrajectorySet(states, controls), float(true_objective), record)

@@ -48,3 +48,25 @@ def test_without_a_feasible_iterate_the_guess_is_returned(compact2):
         np.testing.assert_array_equal(result.trajectories.states, scp.layout.split(z0)[0])
     else:  # the elastic step happened to land on a feasible point: then it is that iterate
         assert result.record.return_status.endswith("returned last feasible iterate 1")
+
+
+@pytest.mark.parametrize("inter_sample", [False, True])
+def test_screened_rows_give_the_unscreened_solution(inter_sample):
+    """Screening with check-and-add solves the full QP at every step: a tight screen (most rows
+    left out at first and added when the solution violates them) and no screen end at the same
+    objective, and every returned plan keeps every pair apart."""
+    problem = scenarios.get("compact", n_agents=3)
+    weights = [reported_weights(a, (1.0, 1.0)) for a in problem.agents]
+    dims = (problem.n_agents, problem.horizon, len(problem.obstacles), problem.dynamics.dt)
+    shape = CentralShape(*dims, inter_sample=inter_sample)
+    guess = TrajectorySet(*initial_guess(problem))
+    results = {
+        margin: CentralSCP(shape, SCPSettings(screen_margin=margin)).solve(problem, weights, guess)
+        for margin in (0.05, np.inf)
+    }
+    for result in results.values():
+        assert result.record.success, result.record
+        states = result.trajectories.states
+        assert pairwise_min_distance(states[..., :2]) >= 2 * problem.radius + problem.separation_margin - 1e-6
+    tight, full = results[0.05].objective, results[np.inf].objective
+    assert abs(tight - full) <= 1e-6 * abs(full), (tight, full)
