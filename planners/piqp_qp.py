@@ -25,6 +25,7 @@ class QPSolution:
     x: np.ndarray
     status: str  # PIQP's status name, "solved" when it solved
     iterations: int
+    row_duals: np.ndarray  # multipliers of h_l <= Gx (>= 0)
 
     @property
     def solved(self) -> bool:
@@ -89,4 +90,4 @@ class PiqpQP:
             result.info.run_time * 1e3,
         )
         name = "solved" if status == piqp.PIQP_SOLVED else str(status.name)
-        return QPSolution(np.array(result.x), name, int(result.info.iter))
+        return QPSolution(np.array(result.x), name, int(result.info.iter), np.array(result.z_l))

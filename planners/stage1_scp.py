@@ -71,8 +71,12 @@ _log = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class SCPSettings:
-    """Stopping rule: ``|J^l - J^{l+1}| <= rtol max(1, |J^l|)`` and every position moved less than
-    ``step_tol`` (m). The cost is flat along some control directions, so controls are not compared.
+    """Stopping rule, on a plain fine step: ``|J^l - J^{l+1}| <= rtol max(1, |J^l|)`` and either
+    every position moved less than ``step_tol`` (m) or the NLP's KKT residual at the new iterate
+    is at most ``kkt_tol`` relative to the cost gradient (:meth:`CentralSCP._stationarity`: the
+    QP's multipliers times the change of the row directions, zero at a fixed point). Positions
+    drift where the cost is flat, so the step rule alone can bind long after the fixed point is
+    certified; controls are not compared.
 
     Early QPs are solved to ``coarse_eps`` until the cost changes by less than ``switch_rtol``;
     the rest (and the returned solution) to ``fine_eps``.
@@ -108,6 +112,7 @@ class SCPSettings:
     add_tol: float = 1e-6
     kkt: str = "sparse_ldlt"
     extrapolation: float = 1.0
+    kkt_tol: float = 1e-3
     extrapolation_max: float = 8.0
 
 
@@ -120,6 +125,8 @@ class _Step:
     slack: float
     failure: str
     solves: int
+    items: np.ndarray | None = None  # the items whose rows the last QP carried
+    duals: np.ndarray | None = None  # their multipliers
 
 
 class CentralSCP:
@@ -174,8 +181,22 @@ class CentralSCP:
             margins = self.rows.margins(self.rows.relative(problem, z), directions, required)
             missing = (margins < -self.settings.add_tol) & ~active
             if not missing.any():
-                return _Step(z, slack, "", solves)
+                return _Step(z, slack, "", solves, items, sol.row_duals[: len(lower)])
             active |= missing
+
+    def _stationarity(self, problem, data, step: _Step, directions, required) -> float:
+        """The NLP's KKT residual at ``step.z`` relative to the cost gradient, given the QP's KKT.
+
+        The QP at ``z^l`` is solved, ``grad f(z) - G(n^l)'lambda - D'nu - (bound duals) = 0``, so
+        the NLP's stationarity residual at ``z = z^{l+1}`` (rows with the directions ``n^{l+1}`` at
+        ``z``) is ``(G(n^{l+1}) - G(n^l))' lambda``: zero exactly when the multiplied rows keep
+        their directions, i.e. ``z`` is a fixed point."""
+        new = self.rows.directions(self.rows.relative(problem, step.z))
+        G_old, _ = self.rows.rows(problem, step.items, directions, required)
+        G_new, _ = self.rows.rows(problem, step.items, new, required)
+        residual = (G_new - G_old).T @ step.duals
+        gradient = data["P"] @ step.z + data["P"].T @ step.z - data["P"].diagonal() * step.z + data["q"]
+        return float(np.max(np.abs(residual)) / max(np.max(np.abs(gradient)), 1e-12))
 
     def _margins(self, problem: Problem, z: np.ndarray, required: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(directions, margins)`` of every item at ``z``: the full separation check."""
@@ -272,16 +293,17 @@ class CentralSCP:
             change = abs(value - new_value) / max(1.0, abs(new_value))
             moved = float(np.max(np.abs(step.z[positions] - z[positions])))
             previous, z, value = z, step.z, new_value
+            kkt = self._stationarity(problem, data, step, directions, required) if qp is self._fine_qp else np.inf
             _log.debug(
-                "iteration %d: %s step J %.12f change %.1e moved %.1e, %d QPs, %d of %d rows",
+                "iteration %d: %s step J %.12f change %.1e moved %.1e, %d QPs, %d of %d rows, kkt %.1e",
                 *(iterations, "coarse" if qp is self._coarse_qp else "fine", new_value, change, moved),
-                *(step.solves, active.sum(), active.size),
+                *(step.solves, active.sum(), active.size, kkt),
             )
             if qp is self._coarse_qp:
                 if change <= settings.switch_rtol:
                     qp = self._fine_qp
                 continue
-            if change <= settings.rtol and moved <= settings.step_tol and not retried:
+            if change <= settings.rtol and (moved <= settings.step_tol or kkt <= settings.kkt_tol) and not retried:
                 notes = [f"{elastic_steps} elastic QPs"] * bool(elastic_steps)
                 notes += [f"{coarse_steps} fine QPs retried coarse"] * bool(coarse_steps)
                 status, success = "converged" + (f" ({', '.join(notes)})" if notes else ""), True
