@@ -304,11 +304,14 @@ class CentralSCP:
                     qp = self._fine_qp
                 continue
             if change <= settings.rtol and (moved <= settings.step_tol or kkt <= settings.kkt_tol) and not retried:
-                notes = [f"{elastic_steps} elastic QPs"] * bool(elastic_steps)
-                notes += [f"{coarse_steps} fine QPs retried coarse"] * bool(coarse_steps)
-                status, success = "converged" + (f" ({', '.join(notes)})" if notes else ""), True
+                status, success = "converged", True
                 break
-        if not success:
+        notes = [f"{elastic_steps} elastic QPs"] * bool(elastic_steps)
+        notes += [f"{coarse_steps} fine QPs retried coarse"] * bool(coarse_steps)
+        if success:
+            status += f" ({', '.join(notes)})" if notes else ""
+        else:
+            status += f"; {', '.join(notes)}" if notes else ""
             if feasible is not z and self._margins(problem, z, required)[1].min() >= -settings.feasibility_tol:
                 feasible, feasible_iteration = z, iterations  # the last QP's output (not checked in the loop)
             if feasible is None:

@@ -10,6 +10,11 @@ misreports x100 as in the paper's nominal case, and:
 - ``stage1_s`` / ``stage2_s`` / ``final_s`` / ``pivot_s`` / ``execution_s``: medians of the
   per-stage wall times of those runs;
 - ``agent_qp_s``: median of one agent-level execution QP;
+- ``stage1_iterations``: median SCP (or IPOPT) iterations over every Stage-1 solve of those runs
+  (the allocation's and the leave-one-out ones); ``fallbacks``: IPOPT fallbacks of the SCP plus
+  elastic QPs over all timed runs (``ipopt_fallbacks`` and ``elastic_qps`` separately);
+  ``peak_rss_mb``: the peak resident memory of the process (and of its worker processes) after
+  the timed runs, before the baseline;
 - ``baseline_stage1_s``: the Opti baseline of the same Stage 1 (``planners.stage1_opti``), and
   ``stage1_objective_gap``: ``(J_fast - J_baseline) / |J_baseline|`` (negative: fast is better).
 """
@@ -21,6 +26,8 @@ import json
 import math
 import os
 import platform
+import re
+import resource
 import statistics
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
@@ -50,6 +57,11 @@ class BenchRow:
     baseline_stage1_s: float
     stage1_objective_gap: float
     build_s: float
+    stage1_iterations: float
+    fallbacks: int
+    ipopt_fallbacks: int
+    elastic_qps: int
+    peak_rss_mb: float
     central_calls: int
     status: str
     paper_central_s: float | None
@@ -73,6 +85,21 @@ def _median(values: Sequence[float]) -> float:
     return float(statistics.median(values)) if values else float("nan")
 
 
+def peak_rss_mb() -> float:
+    """Peak resident memory (MiB) of this process and of its finished children (Linux: KiB)."""
+    own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    children = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    return max(own, children) / 1024
+
+
+def stage1_counts(records) -> tuple[float, int, int]:
+    """``(median iterations, IPOPT fallbacks, elastic QPs)`` of the Stage-1 ``records``."""
+    stage1 = [r for r in records if r.stage == "stage1"]
+    fallbacks = sum(r.return_status.startswith("ipopt after scp") for r in stage1)
+    elastic = sum(int(m) for r in stage1 for m in re.findall(r"(\d+) elastic QPs", r.return_status))
+    return _median([r.iterations for r in stage1]), fallbacks, elastic
+
+
 def bench_agents(n_agents: int, repeats: int = 3, baseline: bool = True, options: dict | None = None) -> BenchRow:
     """Time the P4 mechanism for ``n_agents`` (see the module docstring)."""
     options = dict(options or {})
@@ -82,6 +109,8 @@ def bench_agents(n_agents: int, repeats: int = 3, baseline: bool = True, options
     outcomes = [planners.run(problem, lam, "P4", cache=cache, **options) for _ in range(repeats)]
     timings = {key: _median([o.timings.get(key, np.nan) for o in outcomes]) for key in outcomes[0].timings}
     qp_seconds = [r.seconds for o in outcomes for r in o.solver_records if r.stage == "execution"]
+    iterations, ipopt_fallbacks, elastic_qps = stage1_counts([r for o in outcomes for r in o.solver_records])
+    peak = peak_rss_mb()
 
     weights = [
         reported_weights(a, m) for a, m in zip(problem.agents, as_report_multipliers(lam, n_agents), strict=True)
@@ -107,6 +136,11 @@ def bench_agents(n_agents: int, repeats: int = 3, baseline: bool = True, options
         baseline_stage1_s=baseline_s,
         stage1_objective_gap=float(gap),
         build_s=max(first.timings["total_s"] - timings["total_s"], 0.0),
+        stage1_iterations=iterations,
+        fallbacks=ipopt_fallbacks + elastic_qps,
+        ipopt_fallbacks=ipopt_fallbacks,
+        elastic_qps=elastic_qps,
+        peak_rss_mb=peak,
         central_calls=int(outcomes[0].central_calls),
         status=outcomes[0].status.value,
         paper_central_s=paper[0],

@@ -10,9 +10,20 @@ import math
 import pytest
 
 from aam_vcg_env import cli
-from aam_vcg_env.studies.bench import PAPER_TABLE_I, report_json, run_benchmark
+from aam_vcg_env.studies.bench import PAPER_TABLE_I, report_json, run_benchmark, stage1_counts
+from planners.results import SolveRecord
 
-ROW_KEYS = {"n_agents", "mechanism_s", "stage1_s", "agent_qp_s", "baseline_stage1_s", "central_calls"}
+ROW_KEYS = {
+    "n_agents",
+    "mechanism_s",
+    "stage1_s",
+    "agent_qp_s",
+    "baseline_stage1_s",
+    "central_calls",
+    "stage1_iterations",
+    "fallbacks",
+    "peak_rss_mb",
+}
 
 
 @pytest.fixture(scope="module")
@@ -27,6 +38,8 @@ def test_report_rows_carry_the_pinned_keys(two_agent_report):
     assert row["central_calls"] == 2**2 + 2 * 2 + 2  # N^2 + 2N + 2 central calls of P4
     for key in ("mechanism_s", "stage1_s", "agent_qp_s", "baseline_stage1_s"):
         assert math.isfinite(row[key]) and row[key] > 0, key
+    assert row["stage1_iterations"] >= 1 and row["peak_rss_mb"] > 0
+    assert row["fallbacks"] == row["ipopt_fallbacks"] + row["elastic_qps"] >= 0
     # the quality guard beside the timing: the fast Stage 1 within 0.1 % of the Opti baseline or better
     assert row["stage1_objective_gap"] <= 1e-3
     assert {"machine", "date", "repetitions"} <= set(two_agent_report)
@@ -45,6 +58,16 @@ def test_cli_bench_writes_strict_json_and_prints_the_table(tmp_path, capsys):
     (row,) = report["rows"]
     assert row["baseline_stage1_s"] is None and row["baseline_ratio"] is None  # skipped, not NaN
     assert report["options"] == {"stage1_solver": "scp", "workers": 1}
+
+
+def test_stage1_counts_read_fallbacks_and_elastic_qps_from_the_records():
+    records = [
+        SolveRecord("stage1", True, "converged (2 elastic QPs, 1 fine QPs retried coarse)", 12, 0.1),
+        SolveRecord("stage1", True, "ipopt after scp (max_iterations; 3 elastic QPs): Solve_Succeeded", 30, 1.0),
+        SolveRecord("stage1", True, "converged", 8, 0.1),
+        SolveRecord("execution", True, "solved", 9, 0.01),
+    ]
+    assert stage1_counts(records) == (12, 1, 5)
 
 
 def test_report_json_nulls_non_finite_numbers():
