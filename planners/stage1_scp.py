@@ -112,7 +112,7 @@ class SCPSettings:
     add_tol: float = 1e-6
     kkt: str = "sparse_ldlt"
     extrapolation: float = 1.0
-    kkt_tol: float = 1e-3
+    kkt_tol: float = 1e-4
     extrapolation_max: float = 8.0
 
 
@@ -230,6 +230,7 @@ class CentralSCP:
 
         started = time.perf_counter()
         z, value = z0, np.inf
+        anchor, anchor_value = z, value  # the iterate after the last plain step
         feasible, feasible_iteration = None, -1  # the last iterate found feasible, and its iteration
         status, success, iterations = "max_iterations", False, 0
         qp = self._coarse_qp
@@ -288,11 +289,14 @@ class CentralSCP:
                 if elastic.slack > settings.feasibility_tol:
                     penalty *= settings.elastic_growth
                 z, value = elastic.z, objective(elastic.z)
+                anchor, anchor_value = z, value
                 continue
+            # progress since the last plain step (extrapolated steps in between count with it)
             new_value = objective(step.z)
-            change = abs(value - new_value) / max(1.0, abs(new_value))
-            moved = float(np.max(np.abs(step.z[positions] - z[positions])))
+            change = abs(anchor_value - new_value) / max(1.0, abs(new_value))
+            moved = float(np.max(np.abs(step.z[positions] - anchor[positions])))
             previous, z, value = z, step.z, new_value
+            anchor, anchor_value = z, value
             kkt = self._stationarity(problem, data, step, directions, required) if qp is self._fine_qp else np.inf
             _log.debug(
                 "iteration %d: %s step J %.12f change %.1e moved %.1e, %d QPs, %d of %d rows, kkt %.1e",
