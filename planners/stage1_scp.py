@@ -99,7 +99,7 @@ class SCPSettings:
     feasible and the cost still decreases monotonically; convergence is only declared on a plain step.
     """
 
-    max_iterations: int = 40
+    max_iterations: int = 100
     rtol: float = 1e-7
     step_tol: float = 1e-2
     coarse_eps: float = 1e-5
@@ -112,7 +112,7 @@ class SCPSettings:
     add_tol: float = 1e-6
     kkt: str = "sparse_ldlt"
     extrapolation: float = 1.0
-    kkt_tol: float = 1e-4
+    kkt_tol: float = 1e-3
     extrapolation_max: float = 8.0
 
 
