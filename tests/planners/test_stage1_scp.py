@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from aam_vcg_env import scenarios
+from planners import scenarios
 from planners.initial_guess import initial_guess
 from planners.problem import reported_weights
 from planners.results import TrajectorySet
