@@ -15,6 +15,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.ticker  # noqa: E402
 import numpy as np  # noqa: E402
 
 
@@ -49,6 +50,7 @@ def main(argv: list[str] | None = None) -> int:
     ax.set_xlabel("agents N")
     ax.set_ylabel("seconds (one process)")
     ax.set_xticks(n, [str(int(v)) for v in n])
+    ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
