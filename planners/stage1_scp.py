@@ -236,7 +236,7 @@ class CentralSCP:
         qp = self._coarse_qp
         previous, beta = None, settings.extrapolation
         positions = layout.state_index[..., :2].ravel()
-        penalty, coarse_steps, elastic_steps, solves = settings.elastic_penalty, 0, 0, 0
+        penalty, coarse_steps, elastic_steps = settings.elastic_penalty, 0, 0
         for iterations in range(1, settings.max_iterations + 1):
             directions, margins = self._margins(problem, z, required)
             if margins.min(initial=np.inf) >= -settings.feasibility_tol:
@@ -249,7 +249,6 @@ class CentralSCP:
                     self.rows.margins(self.rows.relative(problem, z), ahead, required) <= settings.screen_margin
                 )
                 trial = self._step(problem, data, ahead, required, ahead_active, self._trial_qp, None)
-                solves += trial.solves
                 trial_value = objective(trial.z) if not trial.failure else np.inf
                 if trial_value < value:
                     _log.debug(
@@ -275,13 +274,11 @@ class CentralSCP:
                     coarse_steps + 1,
                     True,
                 )
-            solves += step.solves
             if step.failure:
                 if feasible is z:  # a feasible iterate: give up
                     status = f"qp_failed ({step.failure}) at iteration {iterations}"
                     break
                 elastic = self._step(problem, data, directions, required, active, self._elastic_qp, penalty)
-                solves += elastic.solves
                 if elastic.failure:
                     status = f"qp_failed ({step.failure}; elastic {elastic.failure}) at iteration {iterations}"
                     break
