@@ -31,16 +31,18 @@ KEYS = (
     "central_calls",
     "status",
 )
-#: computed on the code before the restructuring of issue 12, on this machine's build (numpy, CasADi 3.8.2
-#: with IPOPT/MUMPS and PIQP); P5 and P6 after the joint QP's PIQP regularization floor (1e-8) and P6's
-#: landing (they move on purpose: the joint QP is solved with another setting)
+#: computed on this machine's build (numpy, CasADi 3.8.2 with IPOPT/MUMPS, PIQP 0.6.4); every variant moved
+#: on purpose by issue 11's Stage 1 (screened SCP through PIQP's own API, extrapolated directions, the KKT
+#: stopping rule: the nominal Stage 1 ends 1.1e-7 from the old fixed point, the transfers within 6.5e-6
+#: of the reported social cost, docs/performance.md), P5 and P6 also by the joint QP's regularization
+#: floor (1e-8) and P6's landing
 NOMINAL_DIGESTS = {
-    "P1": "0f00509872a7c3d20306c869218e41d02c8953565f686fb30dd4c16419f82c90",
-    "P2": "fef140b56c68a602683b4f526163cd656b8aa35973a65a680c9da9af0a2d0531",
-    "P3": "5ec252003b81f0f278757662412d0b227d18fef854896ae76e8965e460408e42",
-    "P4": "6c090a5afc42d00ea956c0b22b887773dd7def4afc04617847d143d0351252d4",
-    "P5": "ba2d3cb40c0bef57506ec5b647f8810a6d5198528f779ebe505ad5e700ec35c0",
-    "P6": "b70d7a9cc05047e6d9d65a61216b76bb748af10351124efc1ad3f84d897d53fc",
+    "P1": "3b7aeebb82e8b81a415397cc3b52493ba2136d9575781662f0113d0e2f90e4d6",
+    "P2": "efd641700ea42bd1f774088a85a2972bc140accff092ea0761e5f40bab89926f",
+    "P3": "cd8b23a390d78e63128c08a0f54eea48591adfcb6669cb9ddc50429f50748781",
+    "P4": "a0546c27af7d97db22b8b2f27d5d87844eff89937aed50f4cd50f26e3f56c89c",
+    "P5": "718fa066233c9c5b3de9ee30c1df1102f85e001a526652064b9f261aa86e2355",
+    "P6": "e7364b83cdd3cb27d40247a5f7c1a70a713eccfc15e8008d18995259c5f7a2e5",
 }
 
 
