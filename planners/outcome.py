@@ -143,31 +143,141 @@ def _nested(arr: np.ndarray) -> list:
     return json_ready(np.asarray(arr, dtype=float))
 
 
+#: statuses with an allocation and executed trajectories: every number is there and checkable
+_ALLOCATED = (Status.OK.value, Status.PIVOT_FAILED.value, Status.UNSAFE.value)
+#: statuses without an allocation: no number at all
+_NO_ALLOCATION = (Status.STAGE1_FAILED.value, Status.CORRIDOR_FAILED.value, Status.FINAL_INFEASIBLE.value)
+
+
+def _float(value) -> float:
+    """A JSON number as a float; ``null`` (not computed) as NaN."""
+    return float("nan") if value is None else float(value)
+
+
 def check_outcome_identities(data: dict[str, Any], rtol: float = 1e-9) -> list[str]:
-    """Recompute the identities of an outcome JSON dict; returns a list of violations."""
-    problems = []
+    """Recompute the identities of an outcome JSON dict; returns a list of violations (empty: consistent).
+
+    Per status (DESIGN section 5, docs/reliability.md):
+
+    - ``ok``, ``pivot_failed``, ``unsafe`` (an allocation was executed): every number is finite, the
+      true costs recompute from ``executed`` and ``scenario``, ``transfer_i == sum_{j != i}
+      reported_cost_j - pivot_cost_i`` (zero where ``pivot_cost`` is null: no transfer),
+      ``utility_i == -true_cost_i - transfer_i`` and ``social_valuation == -sum_i true_cost_i``;
+      ``safe`` is true for ``ok`` and ``pivot_failed``, false for ``unsafe``. ``pivot_failed`` names
+      its failed pivots (``failed_pivots``, the agents whose ``pivot_source`` is ``"fallback"``) and
+      each of them holds the documented fallback pivot, the others' reported cost in ``y*`` (so
+      its transfer is zero); an ``ok`` outcome has no fallback pivot.
+    - ``execution_failed``: the allocation's reported costs and transfers are kept (and their
+      identity holds); true costs, utilities, the social valuation and the executed trajectories
+      are null; ``safe`` is false.
+    - ``stage1_failed``, ``corridor_failed``, ``final_infeasible``: no number at all (every per-agent
+      number, the social valuation and the trajectories are null); ``safe`` is false.
+    """
+    problems: list[str] = []
     if data.get("schema") != SCHEMA:
         problems.append(f"schema is {data.get('schema')!r}, expected {SCHEMA!r}")
     problem = problem_from_dict(data["scenario"])
     agents = data["agents"]
-    if data["status"] != Status.OK.value:
-        return problems
+    status = data.get("status")
+    if status not in {s.value for s in Status}:
+        return [*problems, f"status {status!r} is not one of {[s.value for s in Status]}"]
+    if len(agents) != problem.n_agents:
+        return [*problems, f"{len(agents)} agents, the scenario has {problem.n_agents}"]
     states = np.array(data["executed"]["states"], dtype=float)
     controls = np.array(data["executed"]["controls"], dtype=float)
-    reported = np.array([a["reported_cost"] for a in agents], dtype=float)
-    scale = max(1.0, float(np.abs(reported).max()))
-    for i, (spec, agent) in enumerate(zip(problem.agents, agents, strict=True)):
-        cost = trajectory_cost(states[i], controls[i], spec.goal, spec.Q, spec.Qf, spec.R)
-        if abs(cost - agent["true_cost"]) > rtol * max(1.0, abs(cost)):
-            problems.append(f"agents[{i}].true_cost {agent['true_cost']} != recomputed {cost}")
-        pivot = agent["pivot_cost"]
-        expected_t = 0.0 if pivot is None else float(np.sum(np.delete(reported, i)) - pivot)
-        if abs(agent["transfer"] - expected_t) > rtol * scale:
-            problems.append(f"agents[{i}].transfer {agent['transfer']} != {expected_t}")
-        expected_u = -agent["true_cost"] - agent["transfer"]
-        if abs(agent["utility"] - expected_u) > rtol * scale:
-            problems.append(f"agents[{i}].utility {agent['utility']} != {expected_u}")
-    social = -sum(a["true_cost"] for a in agents)
-    if abs(data["social_valuation"] - social) > rtol * max(1.0, abs(social)):
-        problems.append(f"social_valuation {data['social_valuation']} != {social}")
+    number = {k: np.array([_float(a[k]) for a in agents]) for k in ("true_cost", "reported_cost", "pivot_cost")}
+    number["transfer"] = np.array([_float(a["transfer"]) for a in agents])
+    number["utility"] = np.array([_float(a["utility"]) for a in agents])
+    social = _float(data.get("social_valuation"))
+    safe = data.get("safe")
+    if status in _ALLOCATED:
+        if safe is not (status != Status.UNSAFE.value):
+            problems.append(f"safe is {safe!r} for status {status!r}")
+        if not (np.all(np.isfinite(states)) and np.all(np.isfinite(controls))):
+            problems.append(f"executed trajectories are not all finite for status {status!r}")
+        for name in ("true_cost", "reported_cost", "transfer", "utility"):
+            if not np.all(np.isfinite(number[name])):
+                problems.append(f"{name} is not finite for every agent (status {status!r})")
+        problems += _cost_identities(problem, states, controls, number, rtol)
+        problems += _transfer_identities(number, rtol)
+        problems += _utility_identities(number, social, rtol)
+        problems += _pivot_sources(data, number, status, rtol)
+    elif status == Status.EXECUTION_FAILED.value:
+        if safe is not False:
+            problems.append(f"safe is {safe!r} for status {status!r}")
+        for name in ("true_cost", "utility"):
+            if not np.all(np.isnan(number[name])):
+                problems.append(f"{name} is a number for status {status!r} (expected null)")
+        if not np.isnan(social):
+            problems.append(f"social_valuation is a number for status {status!r} (expected null)")
+        if not np.all(np.isnan(states)):
+            problems.append(f"executed states are numbers for status {status!r} (expected null)")
+        if not np.all(np.isfinite(number["reported_cost"])):
+            problems.append(f"reported_cost is not finite for every agent (status {status!r}: the allocation is kept)")
+        problems += _transfer_identities(number, rtol)
+    else:  # no allocation
+        if safe is not False:
+            problems.append(f"safe is {safe!r} for status {status!r}")
+        for name, values in number.items():
+            if not np.all(np.isnan(values)):
+                problems.append(f"{name} is a number for status {status!r} (expected null)")
+        if not np.isnan(social):
+            problems.append(f"social_valuation is a number for status {status!r} (expected null)")
+        if not (np.all(np.isnan(states)) and np.all(np.isnan(controls))):
+            problems.append(f"executed trajectories are numbers for status {status!r} (expected null)")
     return problems
+
+
+def _scale(number: dict[str, np.ndarray]) -> float:
+    reported = number["reported_cost"]
+    return max(1.0, float(np.nanmax(np.abs(reported)))) if np.any(np.isfinite(reported)) else 1.0
+
+
+def _cost_identities(problem: Problem, states, controls, number, rtol: float) -> list[str]:
+    out = []
+    for i, spec in enumerate(problem.agents):
+        cost = trajectory_cost(states[i], controls[i], spec.goal, spec.Q, spec.Qf, spec.R)
+        if not abs(cost - number["true_cost"][i]) <= rtol * max(1.0, abs(cost)):
+            out.append(f"agents[{i}].true_cost {number['true_cost'][i]} != recomputed {cost}")
+    return out
+
+
+def _transfer_identities(number: dict[str, np.ndarray], rtol: float) -> list[str]:
+    out, reported, scale = [], number["reported_cost"], _scale(number)
+    for i, pivot in enumerate(number["pivot_cost"]):
+        expected = 0.0 if np.isnan(pivot) else float(np.sum(np.delete(reported, i)) - pivot)
+        if not abs(number["transfer"][i] - expected) <= rtol * scale:
+            out.append(f"agents[{i}].transfer {number['transfer'][i]} != {expected}")
+    return out
+
+
+def _utility_identities(number: dict[str, np.ndarray], social: float, rtol: float) -> list[str]:
+    out, scale = [], _scale(number)
+    for i, (true_cost, transfer) in enumerate(zip(number["true_cost"], number["transfer"], strict=True)):
+        expected = -true_cost - transfer
+        if not abs(number["utility"][i] - expected) <= rtol * scale:
+            out.append(f"agents[{i}].utility {number['utility'][i]} != {expected}")
+    expected_social = -float(np.sum(number["true_cost"]))
+    if not abs(social - expected_social) <= rtol * max(1.0, abs(expected_social)):
+        out.append(f"social_valuation {social} != {expected_social}")
+    return out
+
+
+def _pivot_sources(data: dict[str, Any], number: dict[str, np.ndarray], status: str, rtol: float) -> list[str]:
+    """``failed_pivots`` against the per-agent ``pivot_source`` and the fallback pivot's value."""
+    out = []
+    sources = [a.get("pivot_source") for a in data["agents"]]
+    fallback = [i for i, source in enumerate(sources) if source == "fallback"]
+    failed = list(data.get("failed_pivots", fallback))
+    if failed != fallback:
+        out.append(f"failed_pivots {failed} != the agents whose pivot_source is 'fallback' {fallback}")
+    if status == Status.PIVOT_FAILED.value and not failed:
+        out.append("status 'pivot_failed' without a failed pivot")
+    if status == Status.OK.value and failed:
+        out.append(f"status 'ok' with failed pivots {failed}")
+    reported, scale = number["reported_cost"], _scale(number)
+    for i in failed:
+        others = float(np.sum(np.delete(reported, i)))
+        if not abs(number["pivot_cost"][i] - others) <= rtol * scale:
+            out.append(f"agents[{i}].pivot_cost {number['pivot_cost'][i]} != the fallback pivot {others}")
+    return out

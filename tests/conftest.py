@@ -241,3 +241,54 @@ def compact_run(run_cache) -> Callable[..., planners.Outcome]:
         return run_cache.get(key, lambda: planners.run(problem, lam, variant, **options))
 
     return get
+
+
+# -- one real outcome of every status ----------------------------------------------------------------------
+def _first_status(status: str, problem: planners.Problem, lam, variant: str, limits: range) -> planners.Outcome:
+    """The first ``qp_max_iter`` in ``limits`` whose run ends in ``status`` (the fault routes of
+    ``tests/planners/test_faults.py``: a limit the allocation's QPs meet and a later QP does not)."""
+    for limit in limits:
+        outcome = planners.run(problem, lam, variant, qp_max_iter=limit)
+        if outcome.status.value == status:
+            return outcome
+    pytest.fail(f"no qp_max_iter in {limits} reaches {status}")
+
+
+def _pivot_failed_outcome() -> planners.Outcome:
+    """compact(3) under P3 at a QP iteration limit a leave-one-out run misses, with no retried orders."""
+    retries = planners.passing_orders.RETRY_ORDERS
+    planners.passing_orders.RETRY_ORDERS = 0
+    try:
+        return _first_status("pivot_failed", scenarios.get("compact", n_agents=3), [1, 1, 100], "P3", range(6, 30))
+    finally:
+        planners.passing_orders.RETRY_ORDERS = retries
+
+
+def _status_route(status: str) -> planners.Outcome:
+    compact2, compact3 = scenarios.get("compact", n_agents=2), scenarios.get("compact", n_agents=3)
+    stuck = planners.AgentSpec([0.0, 0, 0, 0], [10.5, 0, 0, 0], 10, np.eye(4), np.eye(4), np.eye(2))
+    routes: dict[str, Callable[[], planners.Outcome]] = {
+        "ok": lambda: planners.run(compact2, [1, 100], "P4"),
+        # 10.5 m in 1 s from rest needs v_max from step 0: Stage 1 is infeasible
+        "stage1_failed": lambda: planners.run(planners.Problem(agents=(stuck,)), [1], "P4"),
+        "corridor_failed": lambda: planners.run(compact2, [1, 100], "P5", qp_max_iter=1),
+        "final_infeasible": lambda: planners.run(compact3, [1, 1, 1], "P4", bounded_mixing=False),
+        "execution_failed": lambda: _first_status(
+            "execution_failed", compact2, [[1.0, 1.0], [0.01, 100.0]], "P4", range(6, 30)
+        ),
+        "pivot_failed": _pivot_failed_outcome,
+        "unsafe": lambda: planners.run(compact3, [1, 1, 100], "P4", continuous_safety=True),
+    }
+    return routes[status]()
+
+
+@pytest.fixture(scope="session")
+def status_outcome(run_cache) -> Callable[[str], planners.Outcome]:
+    """``status_outcome(status)``: a real outcome (no mock) that ends in ``status``, once per session."""
+
+    def get(status: str) -> planners.Outcome:
+        outcome = run_cache.get(f"status-{status}", lambda: _status_route(status))
+        assert outcome.status.value == status, (outcome.status, outcome.message)
+        return outcome
+
+    return get

@@ -283,3 +283,71 @@ def test_scenarios_load_reads_outcome_json(compact_run, tmp_path):
     outcome = compact_run("P4")
     path = outcome.save_json(tmp_path / "outcome.json")
     assert planners.problem_to_dict(scenarios.load(path)) == planners.problem_to_dict(outcome.problem)
+
+
+# -- every status: the identities hold, and a corrupted file of each status is reported ----------------------
+def _shift(data: dict, *path_and_delta) -> dict:
+    """A deep copy of ``data`` with ``delta`` added to (or, for a non-number, put in place of) each path."""
+    data = copy.deepcopy(data)
+    for path, delta in path_and_delta:
+        target = data
+        for key in path[:-1]:
+            target = target[key]
+        old, number = target[path[-1]], (int, float)
+        adds = isinstance(old, number) and isinstance(delta, number) and not isinstance(delta, bool)
+        target[path[-1]] = old + delta if adds else delta
+    return data
+
+
+def corruptions(status: str, data: dict) -> dict[str, tuple[dict, str]]:
+    """Per status, named corruptions of its file and the word the checker's report must contain."""
+    if status in ("ok", "pivot_failed", "unsafe"):
+        out = {
+            "true cost": (_shift(data, (("agents", 0, "true_cost"), 1.0)), "true_cost"),
+            "transfer": (_shift(data, (("agents", 1, "transfer"), 1.0)), "transfer"),
+            "a null utility": (_shift(data, (("agents", 0, "utility"), None)), "utility"),
+            "the verdict": (_shift(data, (("safe",), status == "unsafe")), "safe"),
+        }
+        if status == "pivot_failed":
+            i = data["failed_pivots"][0]
+            # a different pivot with a consistent transfer and utility: only the fallback rule sees it
+            moved = [(("agents", i, "pivot_cost"), 5.0), (("agents", i, "transfer"), -5.0)]
+            moved.append((("agents", i, "utility"), 5.0))
+            out["fallback pivot"] = (_shift(data, *moved), "fallback pivot")
+            out["no failed pivot"] = (_shift(data, (("failed_pivots",), [])), "failed_pivots")
+        if status == "ok":
+            out["a failed pivot in an ok file"] = (_shift(data, (("failed_pivots",), [0])), "failed_pivots")
+        return out
+    if status == "execution_failed":
+        return {
+            "a true cost": (_shift(data, (("agents", 0, "true_cost"), 1.0)), "true_cost"),
+            "a transfer": (_shift(data, (("agents", 1, "transfer"), 1.0)), "transfer"),
+            "a social valuation": (_shift(data, (("social_valuation",), -1.0)), "social_valuation"),
+            "called safe": (_shift(data, (("safe",), True)), "safe"),
+        }
+    return {
+        "a social valuation": (_shift(data, (("social_valuation",), -1.0)), "social_valuation"),
+        "a utility": (_shift(data, (("agents", 0, "utility"), -1.0)), "utility"),
+        "a state": (_shift(data, (("executed", "states", 0, 0, 0), 0.0)), "executed"),
+        "called safe": (_shift(data, (("safe",), True)), "safe"),
+    }
+
+
+@pytest.mark.parametrize("status", [s.value for s in planners.Status])
+def test_identities_of_every_status_and_a_corrupted_file_of_each(status_outcome, tmp_path, status):
+    data = load_strict(status_outcome(status).save_json(tmp_path / f"{status}.json"))
+    assert data["status"] == status
+    assert planners.check_outcome_identities(data) == []
+    for name, (corrupted, needle) in corruptions(status, data).items():
+        problems = planners.check_outcome_identities(corrupted)
+        assert any(needle in p for p in problems), (name, problems)
+
+
+def test_pivot_failed_identities_use_the_fallback_pivot(status_outcome):
+    """The fallback pivot of a failed leave-one-out run is the others' reported cost in ``y*``."""
+    outcome = status_outcome("pivot_failed")
+    reported = outcome.reported_cost
+    assert outcome.failed_pivots
+    for i in outcome.failed_pivots:
+        assert outcome.pivot_cost[i] == pytest.approx(reported.sum() - reported[i], rel=1e-12)
+        assert outcome.transfer[i] == pytest.approx(0.0, abs=1e-9 * reported.sum())
