@@ -136,6 +136,72 @@ def quadratic_cost(states, controls, goal, Q, Qf, R) -> float:
     return total + float(e @ Qf @ e)
 
 
+#: the slack of the independent safety check (metres, m/s, m/s^2): the planner's own tolerance
+SAFETY_TOL = 1e-6
+
+
+def _quartic_min_on_interval(c0: np.ndarray, c1: np.ndarray, c2: np.ndarray, dt: float) -> float:
+    """``min_{0 <= t <= dt} ||c0 + c1 t + c2 t^2||`` by the roots of the derivative of its square."""
+    derivative = [4 * c2 @ c2, 6 * c1 @ c2, 2 * (c1 @ c1 + 2 * c0 @ c2), 2 * c0 @ c1]
+    ts = [0.0, dt]
+    if np.any(np.abs(derivative) > 0):
+        ts += [t.real for t in np.roots(np.trim_zeros(derivative, "f")) if abs(t.imag) < 1e-9 and 0 < t.real < dt]
+    return min(float(np.linalg.norm(c0 + c1 * t + c2 * t * t)) for t in ts)
+
+
+def continuous_distance(p: np.ndarray, v: np.ndarray, u: np.ndarray, dt: float) -> float:
+    """The minimum over continuous time of ``||p(t)||`` for the relative zero-order-hold curve with
+    samples ``p (T+1, 2)``, velocities ``v (T+1, 2)`` and accelerations ``u (T, 2)``: on each interval
+    ``p(t) = p_k + v_k t + u_k t^2 / 2`` exactly (no code of :mod:`planners.safety`)."""
+    return min(_quartic_min_on_interval(p[k], v[k], 0.5 * u[k], dt) for k in range(u.shape[0]))
+
+
+def independent_violations(
+    problem: planners.Problem, states: np.ndarray, controls: np.ndarray, continuous: bool = False
+) -> list[str]:
+    """The safety conditions of DESIGN section 3, recomputed here with explicit loops (not
+    :func:`planners.check_safety`): pairwise distance ``>= 2r`` and obstacle clearance ``>= r`` at
+    the samples and, with ``continuous``, over continuous time; speed and control bounds; the
+    dynamics residual; start and landing. Non-finite trajectories are one violation."""
+    if not (np.all(np.isfinite(states)) and np.all(np.isfinite(controls))):
+        return ["trajectories are not finite"]
+    out = []
+    n, r, dt = problem.n_agents, problem.radius, problem.dynamics.dt
+    pos, vel = states[:, :, :2], states[:, :, 2:]
+    for i in range(n):
+        for j in range(i + 1, n):
+            d = np.sqrt(((pos[i] - pos[j]) ** 2).sum(axis=1)).min()
+            if d < 2 * r - SAFETY_TOL:
+                out.append(f"pair {i},{j} at the samples: {d}")
+            if continuous:
+                d = continuous_distance(pos[i] - pos[j], vel[i] - vel[j], controls[i] - controls[j], dt)
+                if d < 2 * r - SAFETY_TOL:
+                    out.append(f"pair {i},{j} between the samples: {d}")
+        for o in problem.obstacles:
+            centre = np.asarray(o.center, dtype=float)
+            c = np.sqrt(((pos[i] - centre) ** 2).sum(axis=1)).min() - o.radius
+            if c < r - SAFETY_TOL:
+                out.append(f"agent {i} obstacle at the samples: {c}")
+            if continuous:
+                c = continuous_distance(pos[i] - centre, vel[i], controls[i], dt) - o.radius
+                if c < r - SAFETY_TOL:
+                    out.append(f"agent {i} obstacle between the samples: {c}")
+    if np.abs(vel).max() > problem.dynamics.v_max + SAFETY_TOL:
+        out.append("speed")
+    if controls.size and np.abs(controls).max() > problem.dynamics.u_max + SAFETY_TOL:
+        out.append("control")
+    p_next = pos[:, :-1] + dt * vel[:, :-1] + 0.5 * dt**2 * controls
+    v_next = vel[:, :-1] + dt * controls
+    if max(np.abs(pos[:, 1:] - p_next).max(), np.abs(vel[:, 1:] - v_next).max()) > SAFETY_TOL:
+        out.append("dynamics")
+    for i, agent in enumerate(problem.agents):
+        if np.abs(states[i, 0] - agent.x0).max() > SAFETY_TOL:
+            out.append(f"agent {i} start")
+        if np.abs(states[i, agent.landing_step :] - agent.goal).max() > SAFETY_TOL:
+            out.append(f"agent {i} landing")
+    return out
+
+
 def montecarlo_case(seed: int) -> tuple[planners.Problem, list[float], int]:
     """The Monte Carlo protocol for one seed (:func:`planners.scenarios.montecarlo_case`) with the
     misreporter's report profile (x100): ``(problem, multipliers, misreporter)``."""

@@ -26,6 +26,7 @@ import json
 
 import numpy as np
 import pytest
+from conftest import continuous_distance, independent_violations
 
 import aam_vcg_env
 import planners
@@ -356,6 +357,11 @@ def test_weights_whose_cost_would_overflow_are_a_validation_error():
 
 # -- across every route: nothing unsafe is ok ------------------------------------------------------------------------
 def test_no_route_returns_an_unsafe_ok_outcome():
+    """Every route's verdict agrees with a safety check written in the tests
+    (``conftest.independent_violations``: sampled and exact continuous-time distances and clearances,
+    bounds, dynamics, start and landing; none of :mod:`planners.safety`): an ``ok`` outcome has no
+    violation, a failed one is never safe, and the one ``unsafe`` route has a violation the
+    independent check finds too (between the samples: a wall corner is cut)."""
     runs = [
         (COMPACT2, [1.0, 100.0], "P4", {"stage1_solver": "ipopt", "stage1_max_iter": 2}),
         (tight_tunnel(), [1.0, 1.0], "P4", {}),
@@ -363,10 +369,30 @@ def test_no_route_returns_an_unsafe_ok_outcome():
         (COMPACT2, [1.0, 100.0], "P5", {"qp_max_iter": 1}),
         (COMPACT3, scenarios.nominal_multipliers(3), "P4", {"continuous_safety": True}),
         (COMPACT3, scenarios.nominal_multipliers(3), "P4", {"inter_sample_safety": True}),
+        (COMPACT3, scenarios.nominal_multipliers(3), "P4", {}),
     ]
+    statuses = []
     for problem, lam, variant, options in runs:
         outcome = planners.run(problem, lam, variant, **options)
-        report = planners.check_safety(problem, outcome.states, outcome.controls, continuous=outcome.safety.continuous)
-        assert outcome.safe == report.safe
+        continuous = bool(options.get("continuous_safety", options.get("inter_sample_safety", False)))
+        assert outcome.safety.continuous is continuous
+        violations = independent_violations(problem, outcome.states, outcome.controls, continuous)
+        assert outcome.safe == (not violations), (options, violations, outcome.safety.violations)
         if outcome.status in (S.OK, S.PIVOT_FAILED):
-            assert report.safe, (options, report.violations)
+            assert violations == [], (options, violations)
+        statuses.append(outcome.status)
+    assert statuses == [S.STAGE1_FAILED, S.STAGE1_FAILED, S.FINAL_INFEASIBLE, S.CORRIDOR_FAILED, S.UNSAFE, S.OK, S.OK]
+    # the unsafe plan is the default plan with the continuous check in the verdict: sampled ok ...
+    default = planners.run(COMPACT3, scenarios.nominal_multipliers(3), "P4")
+    assert independent_violations(COMPACT3, default.states, default.controls) == []
+    # ... and the independent check sees it cut the wall between the samples
+    cut = independent_violations(COMPACT3, default.states, default.controls, continuous=True)
+    assert cut and all("obstacle between the samples" in v for v in cut), cut
+    # the two continuous-time computations (roots of the quartic here, bisection in planners.safety) agree
+    pos, vel = default.states[:, :, :2], default.states[:, :, 2:]
+    clearance = min(
+        continuous_distance(pos[i] - np.asarray(o.center), vel[i], default.controls[i], COMPACT3.dynamics.dt) - o.radius
+        for i in range(COMPACT3.n_agents)
+        for o in COMPACT3.obstacles
+    )
+    assert clearance == pytest.approx(default.min_obstacle_clearance_continuous, abs=1e-9)

@@ -18,9 +18,6 @@ from planners.problem import reported_weights
 from planners.results import TrajectorySet
 from planners.safety import check_safety, obstacle_clearance, pairwise_min_distance
 
-#: statuses that come with an allocation (and so with executed trajectories and costs)
-ALLOCATED = (planners.Status.OK, planners.Status.PIVOT_FAILED, planners.Status.UNSAFE)
-
 
 def check_outcome(outcome: planners.Outcome, problem: planners.Problem) -> None:
     """The contract of any outcome, whatever its status."""
@@ -58,7 +55,7 @@ def test_montecarlo_p4(montecarlo_run, seed):
     problem, _, _ = montecarlo_case(seed)
     outcome = montecarlo_run(seed, "P4")
     check_outcome(outcome, problem)
-    assert outcome.status in ALLOCATED
+    assert outcome.status is planners.Status.OK, outcome.message  # a worked run: never unsafe, no failed pivot
     assert outcome.central_calls == 17
 
 
@@ -67,14 +64,15 @@ def test_montecarlo_p4(montecarlo_run, seed):
 @pytest.mark.parametrize("seed", SLOW_MC_SEEDS)
 def test_montecarlo_sweep(montecarlo_run, seed, variant):
     problem, _, _ = montecarlo_case(seed)
-    check_outcome(montecarlo_run(seed, variant), problem)
+    outcome = montecarlo_run(seed, variant)
+    check_outcome(outcome, problem)
+    assert outcome.status is planners.Status.OK, outcome.message
 
 
 def test_p5_joint_qp_solves_montecarlo_seed4(montecarlo_run):
     """PIQP once stopped at its iteration limit here (before the IPOPT fallback of the QPs and the
     MUMPS settings of Stage 1); the joint QP is feasible by construction, so the run must be ok."""
     outcome = montecarlo_run(4, "P5")
-    assert outcome.status is planners.Status.OK, outcome.message
     assert outcome.status is planners.Status.OK, outcome.message
 
 

@@ -5,13 +5,18 @@ disc, or a tunnel of two walls with a random opening) and multipliers in the all
 For every draw the input is either refused with a :class:`planners.ValidationError` naming a
 field, or both P4 and P5 return an outcome with a status, and
 
-- an ``ok`` (or ``pivot_failed``) outcome passes an *independent* check written here (explicit
-  numpy, not :mod:`planners.safety`): pairwise distance ``>= 2r``, obstacle clearance ``>= r``,
-  speed and control bounds, dynamics residual, start and landing; its numbers are finite, its
-  costs recompute, the transfer identities hold (here and from its JSON), and the continuous-time
+- an ``ok`` (or ``pivot_failed``) outcome passes an *independent* check written in the tests
+  (``conftest.independent_violations``, explicit numpy, not :mod:`planners.safety`): pairwise
+  distance ``>= 2r``, obstacle clearance ``>= r``, speed and control bounds, dynamics residual,
+  start and landing (and the continuous-time distances when the outcome's verdict includes them);
+  its numbers are finite, its costs recompute, the transfer identities hold (here and from its JSON), and the continuous-time
   margins are ordered ``certified <= continuous <= sampled``;
 - a failed outcome has no numbers (NaN) and is never called safe;
-- where both are ok, P5's reported social cost is not above P4's.
+- where both are ok, P5's reported social cost is not above P4's;
+- none of this can hold vacuously: the hand-made valid draw must solve (P4 and P5 ``ok``), and of
+  the draws validation accepts at least :data:`MIN_OK_SHARE` (60 %) must solve under both
+  variants (``unsafe`` and ``pivot_failed`` do not count as solved). The ci draws solve 6 of 6
+  accepted per band (one refused each) and 5 of 5 with the inter-sample option.
 
 A second property runs the inter-sample option and falsifies its certificate by dense sampling.
 
@@ -25,10 +30,12 @@ failures kept in the example database):
 from __future__ import annotations
 
 import os
+from collections import Counter
 
 import numpy as np
 import pytest
-from conftest import quadratic_cost
+from conftest import SAFETY_TOL as TOL
+from conftest import independent_violations, quadratic_cost
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import event as hypothesis_event
 from hypothesis import strategies as st
@@ -37,7 +44,6 @@ from hypothesis.errors import InvalidArgument
 import planners
 from planners.scenarios import NOMINAL_Q, NOMINAL_R
 
-TOL = 1e-6
 _COMMON = {"deadline": None, "suppress_health_check": [HealthCheck.too_slow, HealthCheck.data_too_large]}
 # per agent-count band (the main property runs once for 2-3 and once for 4-5 agents, so the two
 # bands run in parallel under xdist)
@@ -133,44 +139,14 @@ OVERLAPPING = {**VALID, "agents": [{**a, "x0": [6.0, 0.1 * i, 0.0, 0.0]} for i, 
 
 
 # -- the independent checks --------------------------------------------------------------------------------
-def independent_violations(problem: planners.Problem, states: np.ndarray, controls: np.ndarray) -> list[str]:
-    """The safety conditions of DESIGN section 3, recomputed with explicit numpy."""
-    out = []
-    n, r = problem.n_agents, problem.radius
-    pos = states[:, :, :2]
-    for i in range(n):
-        for j in range(i + 1, n):
-            d = np.sqrt(((pos[i] - pos[j]) ** 2).sum(axis=1)).min()
-            if d < 2 * r - TOL:
-                out.append(f"pair {i},{j}: {d}")
-        for o in problem.obstacles:
-            c = np.sqrt(((pos[i] - np.asarray(o.center)) ** 2).sum(axis=1)).min() - o.radius
-            if c < r - TOL:
-                out.append(f"agent {i} obstacle: {c}")
-    if np.abs(states[:, :, 2:]).max() > problem.dynamics.v_max + TOL:
-        out.append("speed")
-    if np.abs(controls).max() > problem.dynamics.u_max + TOL:
-        out.append("control")
-    dt = problem.dynamics.dt
-    p_next = states[:, :-1, :2] + dt * states[:, :-1, 2:] + 0.5 * dt**2 * controls
-    v_next = states[:, :-1, 2:] + dt * controls
-    if max(np.abs(states[:, 1:, :2] - p_next).max(), np.abs(states[:, 1:, 2:] - v_next).max()) > TOL:
-        out.append("dynamics")
-    for i, agent in enumerate(problem.agents):
-        if np.abs(states[i, 0] - agent.x0).max() > TOL:
-            out.append(f"agent {i} start")
-        if np.abs(states[i, agent.landing_step :] - agent.goal).max() > TOL:
-            out.append(f"agent {i} landing")
-    return out
-
-
 def check_outcome(problem: planners.Problem, outcome: planners.Outcome) -> None:
     status = outcome.status
     event(f"{outcome.variant} {status.value}")
     assert isinstance(status, planners.Status)
     if status in (planners.Status.OK, planners.Status.PIVOT_FAILED):
         assert outcome.safe
-        assert independent_violations(problem, outcome.states, outcome.controls) == []
+        continuous = outcome.safety.continuous
+        assert independent_violations(problem, outcome.states, outcome.controls, continuous) == []
         numbers = [outcome.true_cost, outcome.reported_cost, outcome.transfer, outcome.utility]
         assert all(np.all(np.isfinite(v)) for v in numbers) and np.isfinite(outcome.social_valuation)
         for i, agent in enumerate(problem.agents):
@@ -178,7 +154,11 @@ def check_outcome(problem: planners.Problem, outcome: planners.Outcome) -> None:
             assert outcome.true_cost[i] == pytest.approx(cost, rel=1e-9)
         reported = outcome.reported_cost
         scale = max(1.0, float(np.abs(reported).max()))
-        expected_t = reported.sum() - reported - outcome.pivot_cost
+        pivot = outcome.pivot_cost.copy()
+        for i in outcome.failed_pivots:  # a failed leave-one-out run: the fallback pivot, a zero transfer
+            assert pivot[i] == pytest.approx(reported.sum() - reported[i], rel=1e-12)
+        assert (status is planners.Status.PIVOT_FAILED) == bool(outcome.failed_pivots)
+        expected_t = np.where(np.isnan(pivot), 0.0, reported.sum() - reported - pivot)
         np.testing.assert_allclose(outcome.transfer, expected_t, rtol=0, atol=1e-9 * scale)
         np.testing.assert_allclose(outcome.utility, -outcome.true_cost - outcome.transfer, rtol=0, atol=1e-9 * scale)
         assert outcome.social_valuation == pytest.approx(-outcome.true_cost.sum(), rel=1e-12)
@@ -190,8 +170,7 @@ def check_outcome(problem: planners.Problem, outcome: planners.Outcome) -> None:
         assert outcome.min_obstacle_clearance_continuous <= outcome.min_obstacle_clearance + 1e-12
     elif status is planners.Status.UNSAFE:  # allowed, but then the independent check must agree
         assert not outcome.safe
-        continuous = outcome.safety.continuous
-        assert independent_violations(problem, outcome.states, outcome.controls) or continuous
+        assert independent_violations(problem, outcome.states, outcome.controls, outcome.safety.continuous)
     else:
         assert not outcome.safe and outcome.message
         assert np.all(np.isnan(outcome.utility)) and np.isnan(outcome.social_valuation)
@@ -199,27 +178,49 @@ def check_outcome(problem: planners.Problem, outcome: planners.Outcome) -> None:
 
 
 # -- the properties -------------------------------------------------------------------------------------------
+#: the least share of the drawn problems (those validation accepts) whose P4 and P5 runs must both be
+#: ``ok``: with no floor, a planner that failed every run would pass (the ci draws: see the tests)
+MIN_OK_SHARE = 0.6
+
+
+def assert_enough_solved(tally: Counter) -> None:
+    """At least one accepted draw, and :data:`MIN_OK_SHARE` of the accepted ones solved."""
+    accepted = sum(n for label, n in tally.items() if label != "refused")
+    assert accepted >= 1, tally
+    assert tally["ok"] >= MIN_OK_SHARE * accepted, tally
+
+
 @pytest.mark.parametrize("agents", [(2, 3), (4, 5)], ids=["2-3 agents", "4-5 agents"])
-@SETTINGS
-@given(data=st.data())
-def test_every_draw_is_refused_or_has_a_checked_status(agents, data):
-    check_draw(data.draw(scenario_draws(*agents), label="scenario"))
+def test_every_draw_is_refused_or_has_a_checked_status(agents):
+    tally: Counter = Counter()
+
+    @SETTINGS
+    @given(data=st.data())
+    def every_draw(data):
+        tally[check_draw(data.draw(scenario_draws(*agents), label="scenario"))] += 1
+
+    every_draw()
+    assert_enough_solved(tally)
 
 
-@pytest.mark.parametrize("draw", [VALID, OVERLAPPING], ids=["valid", "refused"])
-def test_fixed_draws(draw):
-    """The two hand-made draws (one solves, one is refused), so neither branch goes unexercised."""
-    check_draw(draw)
+def test_the_valid_draw_solves():
+    """The hand-made valid draw is accepted and both P4 and P5 solve it (``ok``, every check passed)."""
+    assert check_draw(VALID) == "ok"
 
 
-def check_draw(data: dict) -> None:
+def test_the_overlapping_draw_is_refused():
+    assert check_draw(OVERLAPPING) == "refused"
+
+
+def check_draw(data: dict) -> str:
+    """Check one draw; returns ``"refused"``, ``"ok"`` (P4 and P5 both ok) or ``"not solved"``."""
     try:
         problem = build(data)
     except planners.ValidationError as exc:
         event(f"refused: {exc.field.split('.')[-1]}")
         assert exc.field and exc.reason
         assert str(exc).startswith(exc.field)
-        return
+        return "refused"
     p4 = planners.run(problem, data["multipliers"], "P4")
     p5 = planners.run(problem, data["multipliers"], "P5")
     check_outcome(problem, p4)
@@ -228,6 +229,7 @@ def check_draw(data: dict) -> None:
     if p4.status in usable and p5.status in usable:
         p4_social, p5_social = p4.reported_cost.sum(), p5.reported_cost.sum()
         assert p5_social <= p4_social * (1 + 1e-6) + 1e-6, (p5_social, p4_social)
+    return "ok" if p4.ok and p5.ok else "not solved"
 
 
 def dense_min_distance(problem: planners.Problem, states: np.ndarray, samples: int = 16) -> tuple[float, float]:
@@ -250,15 +252,13 @@ def dense_min_distance(problem: planners.Problem, states: np.ndarray, samples: i
     return float(sep), float(clear)
 
 
-@INTER_SAMPLE_SETTINGS
-@given(scenario_draws(max_agents=3), st.sampled_from(["P3", "P4", "P5"]))
-@example(VALID, "P4")
-def test_inter_sample_option_is_certified(data, variant):
+def check_inter_sample_draw(data: dict, variant: str) -> str:
+    """The inter-sample option on one draw; returns ``"refused"``, ``"ok"`` or ``"not solved"``."""
     try:
         problem = build(data)
     except planners.ValidationError as exc:
         assert exc.field
-        return
+        return "refused"
     outcome = planners.run(problem, data["multipliers"], variant, inter_sample_safety=True)
     event(f"inter-sample {variant} {outcome.status.value}")
     check_outcome(problem, outcome)
@@ -269,3 +269,17 @@ def test_inter_sample_option_is_certified(data, variant):
         assert outcome.safety.min_obstacle_clearance_certified >= r - TOL
         sep, clear = dense_min_distance(problem, outcome.states)
         assert sep >= 2 * r - TOL and clear >= r - TOL
+    return "ok" if outcome.ok else "not solved"
+
+
+def test_inter_sample_option_is_certified():
+    tally: Counter = Counter()
+
+    @INTER_SAMPLE_SETTINGS
+    @given(scenario_draws(max_agents=3), st.sampled_from(["P3", "P4", "P5"]))
+    @example(VALID, "P4")
+    def every_draw(data, variant):
+        tally[check_inter_sample_draw(data, variant)] += 1
+
+    every_draw()
+    assert_enough_solved(tally)
