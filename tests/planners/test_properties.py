@@ -9,8 +9,8 @@ field, or both P4 and P5 return an outcome with a status, and
   (``conftest.independent_violations``, explicit numpy, not :mod:`planners.safety`): pairwise
   distance ``>= 2r``, obstacle clearance ``>= r``, speed and control bounds, dynamics residual,
   start and landing (and the continuous-time distances when the outcome's verdict includes them);
-  its numbers are finite, its costs recompute, the transfer identities hold (here and from its JSON), and the continuous-time
-  margins are ordered ``certified <= continuous <= sampled``;
+  its numbers are finite, its costs recompute, the transfer identities hold (here and from its
+  JSON), and the continuous-time margins are ordered ``certified <= continuous <= sampled``;
 - a failed outcome has no numbers (NaN) and is never called safe;
 - where both are ok, P5's reported social cost is not above P4's;
 - none of this can hold vacuously: the hand-made valid draw must solve (P4 and P5 ``ok``), and of
