@@ -152,3 +152,31 @@ def test_best_pivot_transfers_are_nonnegative(small_run):
     pipeline = small_run("swap", "P4")
     # here the leave-one-out pipeline is the better candidate, so both modes agree
     np.testing.assert_allclose(outcome.transfer, pipeline.transfer, rtol=1e-9)
+
+
+# -- the pivot against an independent run on the problem without the agent ------------------------------------
+PIVOT_CASES = [("paper-scaling", 3), ("paper-scaling", 4), ("compact", 3), ("compact", 4)]
+
+
+@pytest.mark.parametrize(("family", "n_agents"), PIVOT_CASES, ids=[f"{f}-{n}" for f, n in PIVOT_CASES])
+def test_pivot_equals_an_independent_run_without_the_agent(run_cache, nominal_run, family, n_agents):
+    """``pivot_cost[i]`` is the others' reported social cost in a separate ``planners.run`` of P4 (default
+    options) on ``problem.without(i)`` with the others' reports: the leave-one-out keeps the full
+    horizon (``Problem.without``) and starts from the reduced problem's own documented guess, which
+    is the order the full problem's ``"guess"`` candidate induces, so the two runs must agree.
+    ``paper-scaling`` with N = 3 is ``paper-nominal``."""
+    problem = planners.scenarios.get(family, n_agents=n_agents)
+    lam = planners.scenarios.nominal_multipliers(n_agents)
+    if (family, n_agents) == ("paper-scaling", 3):  # the nominal case: the session's shared run
+        outcome = nominal_run("P4")
+        assert planners.problem_to_dict(outcome.problem) == planners.problem_to_dict(problem)
+    else:
+        outcome = run_cache.get(f"pivot-{family}-{n_agents}", lambda: planners.run(problem, lam, "P4"))
+    assert outcome.ok, outcome.message
+    assert outcome.pivot_source == ("pipeline",) * n_agents
+    for i in range(n_agents):
+        reduced = problem.without(i)
+        assert reduced.horizon == problem.horizon and reduced.n_agents == n_agents - 1
+        alone = planners.run(reduced, [m for j, m in enumerate(lam) if j != i], "P4")
+        assert alone.ok, (i, alone.message)
+        assert outcome.pivot_cost[i] == pytest.approx(float(alone.reported_cost.sum()), rel=1e-9, abs=0), i
