@@ -160,8 +160,9 @@ def test_bad_opponent_action_names_the_opponent():
         env.step(env.codec.to_action(1.0))
 
 
-def test_ppo_learns_on_the_real_environment():
-    """A tiny PPO run with discrete reports over compact(2) steps the real mechanism."""
+def test_ppo_runs_on_the_real_environment():
+    """A tiny PPO run with discrete reports over compact(2) steps the real mechanism (the plumbing;
+    what PPO learns is the slow test below)."""
     sb3 = pytest.importorskip("stable_baselines3")
     env = make(action_type="discrete", reward_mode="scaled")
     model = sb3.PPO("MlpPolicy", env, n_steps=8, batch_size=8, n_epochs=1, device="cpu", seed=0, verbose=0)
@@ -176,6 +177,49 @@ def test_ppo_learns_on_the_real_environment():
     assert all(np.isfinite(e["r"]) and -100 < e["r"] < 0 for e in episodes)
     action, _ = model.predict(env.reset(seed=0)[0], deterministic=True)
     assert env.action_space.contains(action)
+
+
+#: PPO steps of the learning test: 512 one-shot episodes (the grid's 9 runs are cached, so this is
+#: 9 mechanism runs plus PPO's updates); at 256 steps the measured policy already put 0.99 of its
+#: mass on the side the README states, with the seed below
+PPO_STEPS = 512
+
+
+def learned_distribution(variant: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """PPO as ``examples/ppo_probe.py`` trains it (agent 1 of compact(3) learns against truthful
+    opponents, discrete grid, scaled rewards): the grid, the policy's probabilities and the exact
+    utility of each grid point."""
+    sb3 = pytest.importorskip("stable_baselines3")
+    torch = pytest.importorskip("torch")
+    torch.set_num_threads(1)
+    env = SingleReportEnv(
+        learner=0, scenario="compact", n_agents=3, variant=variant, action_type="discrete", reward_mode="scaled"
+    )
+    model = sb3.PPO(
+        "MlpPolicy", env, n_steps=64, batch_size=64, n_epochs=10, learning_rate=3e-3, seed=0, device="cpu", verbose=0
+    )
+    model.learn(total_timesteps=PPO_STEPS)
+    observation, _ = env.reset(seed=0)
+    obs_tensor, _ = model.policy.obs_to_tensor(observation)
+    with torch.no_grad():
+        probs = model.policy.get_distribution(obs_tensor).distribution.probs.numpy().ravel()
+    grid = np.array(env.codec.grid)
+    utilities = np.array([env.parallel.evaluate([lam, 1.0, 1.0]).utility[0] for lam in grid])
+    return grid, probs, utilities
+
+
+@pytest.mark.slow
+def test_ppo_learns_to_overstate_under_p1_and_to_tell_the_truth_under_p4():
+    """The README's claim, measured: on compact(3), PPO learns ``lambda > 1`` under P1 (no transfers:
+    overstating pays) and stays near 1 under P4 (the Clarke pivot makes truth the best report).
+    Measured at 1,024 steps: probability 0.999 on ``lambda = 100`` under P1, 1.000 on 1 under P4."""
+    grid, probs, utilities = learned_distribution("P1")
+    assert grid[np.argmax(utilities)] > 1.0  # the exact best response overstates ...
+    assert grid[np.argmax(probs)] > 1.0 and probs[grid > 1.0].sum() >= 0.9, probs  # ... and PPO learns it
+    grid, probs, utilities = learned_distribution("P4")
+    assert grid[np.argmax(utilities)] == 1.0  # truth is the exact best response ...
+    near_one = (grid >= 10**-0.5 - 1e-9) & (grid <= 10**0.5 + 1e-9)
+    assert grid[np.argmax(probs)] == 1.0 and probs[near_one].sum() >= 0.9, probs  # ... and PPO stays there
 
 
 def test_grid_without_one_is_refused_clearly_when_opponents_default_to_truthful():
