@@ -9,6 +9,15 @@ missing tasks. Only the driver process writes; workers return results to it.
 
 A task whose worker raised (``status = "error"``) is stored for the record but does not count
 as finished: the next run retries it and replaces the row.
+
+Several study processes may write one store at once (SQLite's write lock serializes their
+transactions; the key is the primary key, so a task both compute is one row, not two). A file
+that is not a readable store (not SQLite, corrupted pages, another schema) is a
+:class:`StoreError` naming the file, which the command line prints as one line (exit status 2).
+
+``ResultStore.before_commit`` is a fault-injection hook for tests: when set, it is called with
+the store and the task inside each :meth:`ResultStore.put` transaction, after the insert and
+before the commit (``tests/studies/test_resume.py`` kills a study there).
 """
 
 from __future__ import annotations
@@ -17,7 +26,7 @@ import json
 import sqlite3
 import threading
 import time
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -43,8 +52,19 @@ CREATE TABLE IF NOT EXISTS meta (
 """
 
 
+class StoreError(RuntimeError):
+    """A results store that cannot be read or written; the message names the file."""
+
+
+#: the columns of the ``results`` table this version reads
+_COLUMNS = ("key", "task", "result", "status", "elapsed_s", "worker", "finished_at")
+
+
 class ResultStore:
     """Finished tasks of one results directory (thread-safe: one connection behind a lock)."""
+
+    #: fault-injection hook (tests): ``before_commit(store, task)`` inside each put's transaction
+    before_commit: Callable[[ResultStore, Task], None] | None = None
 
     def __init__(self, path: str | Path) -> None:
         path = Path(path)
@@ -53,18 +73,41 @@ class ResultStore:
         path.parent.mkdir(parents=True, exist_ok=True)
         self.path = path
         self._lock = threading.Lock()
-        self._conn = sqlite3.connect(str(path), timeout=60.0, isolation_level=None, check_same_thread=False)
+        try:
+            self._conn = sqlite3.connect(str(path), timeout=60.0, isolation_level=None, check_same_thread=False)
+        except sqlite3.Error as exc:
+            raise StoreError(f"{path}: cannot open the results store ({exc})") from None
+        try:
+            self._open()
+        except sqlite3.DatabaseError as exc:
+            self._conn.close()
+            raise StoreError(
+                f"{path}: not a readable results store ({exc}); move the file away or choose another --out"
+            ) from None
+        except StoreError:
+            self._conn.close()
+            raise
+
+    def _open(self) -> None:
+        """WAL mode, an integrity check, the tables and the schema version."""
+        path = self.path
         self._conn.execute("PRAGMA journal_mode=WAL")
         self._conn.execute("PRAGMA synchronous=FULL")
+        check = self._conn.execute("PRAGMA quick_check").fetchone()[0]
+        if check != "ok":
+            raise StoreError(f"{path}: the results store is corrupted ({check}); move it away or choose another --out")
         with self._transaction():
             for statement in _SCHEMA.split(";"):
                 if statement.strip():
                     self._conn.execute(statement)
+            columns = tuple(row[1] for row in self._conn.execute("PRAGMA table_info(results)"))
+            if columns != _COLUMNS:
+                raise StoreError(f"{path}: its results table has columns {list(columns)}, expected {list(_COLUMNS)}")
             row = self._conn.execute("SELECT value FROM meta WHERE name = 'schema'").fetchone()
             if row is None:
                 self._conn.execute("INSERT INTO meta (name, value) VALUES ('schema', ?)", (SCHEMA_VERSION,))
             elif row[0] != SCHEMA_VERSION:
-                raise RuntimeError(f"{path}: store schema {row[0]}, this version reads {SCHEMA_VERSION}")
+                raise StoreError(f"{path}: store schema {row[0]}, this version reads {SCHEMA_VERSION}")
 
     # -- transactions ----------------------------------------------------------------------------
     class _Txn:
@@ -101,6 +144,8 @@ class ResultStore:
                     time.time(),
                 ),
             )
+            if ResultStore.before_commit is not None:
+                ResultStore.before_commit(self, task)
 
     def set_meta(self, name: str, value: Any) -> None:
         with self._lock, self._transaction() as conn:
