@@ -19,6 +19,8 @@ def finite_number(value, field: str, *, minimum: float | None = None, strict: bo
         raise ValidationError(field, f"must be a number, got {value!r}")
     try:
         number = float(value)
+    except OverflowError:  # an integer beyond double precision
+        raise ValidationError(field, f"must be finite, got an integer of {len(str(abs(int(value))))} digits") from None
     except (TypeError, ValueError):
         raise ValidationError(field, f"must be a number, got {value!r}") from None
     if number != number or number in (float("inf"), float("-inf")):

@@ -19,13 +19,34 @@ CONTROL_DIM = 2  # u = [ax, ay]
 #: 1.8e308, and Stage 1 sums the costs of all agents, so weights (times multipliers) whose cost
 #: could exceed this are refused up front instead of turning into inf / NaN inside a solver
 COST_LIMIT = 1e290
+#: the memory cap of a problem (bytes, 16 GiB: this workplace's machines have 23 GB). A problem whose
+#: :func:`memory_estimate` exceeds it is refused when it is built, before any array of its size
+#: exists: a scenario file with ``horizon_steps: 1e9`` or thousands of agents gets a field-named
+#: error instead of exhausting the machine.
+MEMORY_LIMIT = 16 * 2**30
+
+
+def memory_estimate(n_agents: int, horizon: int) -> float:
+    """A conservative estimate (bytes) of the memory the largest solve of one run needs.
+
+    Stage 1 is one sparse NLP over all agents: ``6 N`` variables and ``N (N - 1) / 2`` pairwise rows
+    per step, coupled step to step by the dynamics, so a factorization of its KKT system holds about
+    one dense block of ``b = 6 N + N (N - 1) / 2`` rows per step: ``8 b^2 (T + 1)`` bytes; times 10
+    for the solver's workspace and the cached solvers of the leave-one-out shapes. The nominal case
+    (N = 3, T = 220) gives 7.8 MB, N = 10 0.2 GB; the cap (:data:`MEMORY_LIMIT`) is reached at N = 3
+    with T of about 490,000 steps, or at T = 220 with 40 agents.
+    """
+    if max(n_agents, horizon) > 10**15:  # beyond any cap (and beyond float conversion for huge ints)
+        return float("inf")
+    block = 6.0 * n_agents + n_agents * (n_agents - 1) / 2.0
+    return 10.0 * 8.0 * block**2 * (float(horizon) + 1.0)
 
 
 def _frozen_array(value, name: str, shape: tuple[int, ...]) -> np.ndarray:
     """A read-only float copy of ``value`` with the given shape, or a ValidationError."""
     try:
         arr = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise ValidationError(name, f"not numeric ({exc})") from None
     if arr.shape != shape:
         raise ValidationError(name, f"expected shape {shape}, got {arr.shape}")
@@ -201,10 +222,32 @@ class Problem:
         for i, agent in enumerate(self.agents):
             if not isinstance(agent, AgentSpec):
                 raise ValidationError(f"agents[{i}]", f"must be an AgentSpec, got {type(agent).__name__}")
+        self._check_memory()
+        for i, agent in enumerate(self.agents):
             self._check_agent(i, agent)
         self._check_pairs()
 
     # -- validation ---------------------------------------------------------------------------
+    def _check_memory(self) -> None:
+        """Refuse a horizon or agent count whose solves would exceed :data:`MEMORY_LIMIT` (before any
+        per-agent or pairwise check, which would already take long at such sizes)."""
+        n, horizon = self.n_agents, self.horizon
+        need = memory_estimate(n, horizon)
+        if need <= MEMORY_LIMIT:
+            return
+        cap = f"the cap is {MEMORY_LIMIT / 2**30:g} GiB (planners.problem.MEMORY_LIMIT)"
+        horizon = horizon if horizon <= 10**15 else f"{float(min(horizon, 10**300)):.3g}"
+        if memory_estimate(n, 1) > MEMORY_LIMIT:  # too many agents at any horizon
+            raise ValidationError("agents", f"{n} agents need about {need / 2**30:.3g} GiB at horizon {horizon}; {cap}")
+        if self.horizon_steps is not None:
+            name = "horizon_steps"
+        else:
+            latest = max(range(n), key=lambda i: self.agents[i].landing_step)
+            name = f"agents[{latest}].landing_step"
+        raise ValidationError(
+            name, f"a horizon of {horizon} steps with {n} agents needs about {need / 2**30:.3g} GiB; {cap}"
+        )
+
     def _check_agent(self, i: int, agent: AgentSpec) -> None:
         dyn, r, delta = self.dynamics, self.radius, self.separation_margin
         if np.any(np.abs(agent.x0[2:]) > dyn.v_max):

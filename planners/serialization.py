@@ -58,16 +58,25 @@ def _reference_from_dict(value, where: str):
 
 
 def _field(data: Mapping, key: str, where: str):
+    if not isinstance(data, Mapping):
+        raise ValidationError(where.rstrip(".") or "scenario", f"expected a mapping, got {type(data).__name__}")
     if key not in data:
         raise ValidationError(f"{where}{key}", "missing")
     return data[key]
+
+
+def _sequence(value, name: str) -> list:
+    """A JSON/YAML list (of agents or obstacles), or a ValidationError naming ``name``."""
+    if not isinstance(value, (list, tuple)):
+        raise ValidationError(name, f"expected a list, got {type(value).__name__}")
+    return list(value)
 
 
 def _matrix(value, name: str) -> np.ndarray:
     """Accept a full matrix or a list of diagonal entries."""
     try:
         arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ValidationError(name, f"not a numeric matrix or diagonal: {value!r}") from None
     if arr.ndim == 1:
         return np.diag(arr)
@@ -79,7 +88,7 @@ def problem_from_dict(data: Mapping[str, Any]) -> Problem:
     if not isinstance(data, Mapping):
         raise ValidationError("scenario", f"expected a mapping, got {type(data).__name__}")
     agents = []
-    for i, spec in enumerate(_field(data, "agents", "")):
+    for i, spec in enumerate(_sequence(_field(data, "agents", ""), "agents")):
         where = f"agents[{i}]."
         try:
             agents.append(
@@ -98,7 +107,7 @@ def problem_from_dict(data: Mapping[str, Any]) -> Problem:
                 raise
             raise ValidationError(f"agents[{i}].{exc.field}", exc.reason) from None
     obstacles = []
-    for j, obs in enumerate(data.get("obstacles", [])):
+    for j, obs in enumerate(_sequence(data.get("obstacles", []), "obstacles")):
         try:
             obstacles.append(
                 Obstacle(

@@ -22,19 +22,33 @@ def load(path: str | Path) -> Problem:
     path = Path(path)
     if not path.is_file():
         raise ValidationError("scenario", f"file not found: {path}")
-    text = path.read_text()
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValidationError("scenario", f"cannot read {path} ({exc})") from None
     if path.suffix.lower() in (".yaml", ".yml"):
         import yaml
 
-        data = yaml.safe_load(text)
+        try:
+            data = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            reason = " ".join(str(exc).split())
+            raise ValidationError("scenario", f"{path} is not valid YAML ({reason})") from None
+        except RecursionError:
+            raise ValidationError("scenario", f"{path} is nested too deeply to be a scenario") from None
     else:
         try:
             data = json.loads(text)
         except json.JSONDecodeError as exc:
             raise ValidationError("scenario", f"{path} is not valid JSON ({exc})") from None
+        except RecursionError:
+            raise ValidationError("scenario", f"{path} is nested too deeply to be a scenario") from None
     if isinstance(data, dict) and isinstance(data.get("scenario"), dict):
         data = data["scenario"]  # an outcome JSON: its scenario block
-    return problem_from_dict(data)
+    try:
+        return problem_from_dict(data)
+    except RecursionError:
+        raise ValidationError("scenario", f"{path} is nested too deeply to be a scenario") from None
 
 
 def save(problem: Problem, path: str | Path) -> Path:
