@@ -6,8 +6,13 @@ memory and in a directory shared by all xdist workers, guarded by a file lock, s
 worker needs a run first computes it and the other one loads the pickle. Runs are deterministic
 (pinned by ``test_mechanism_nominal.py``), so it does not matter which process computed them.
 
-Tests marked ``slow`` are skipped unless selected with ``-m slow`` (or any ``-m`` expression
-naming ``slow``), as ``pyproject.toml`` documents ("opt-in with -m slow").
+Tests marked ``slow`` (the Monte Carlo sweep over every variant, 1,000 environment steps of
+memory, the N = 5 Stage-1 basin, PPO learning) run in the default suite and in CI like every
+other test; ``-m "not slow"`` deselects them for a quick local loop.
+
+Over 350 lines: the shared builders, the independent checks (LQ optimum, cost, safety at and
+between the samples) and the session caches of every mechanism run the suite shares (nominal,
+Monte Carlo, compact, hand-made, one outcome of each status) belong in one conftest.
 """
 
 from __future__ import annotations
@@ -25,25 +30,17 @@ import pytest
 import planners
 from planners import scenarios
 
-#: Monte Carlo seeds run in the default suite (all variants of these are in the slow sweep too)
+#: Monte Carlo seeds run under P4 (one of them, 0, needs the IPOPT fallback of Stage 1)
 DEFAULT_MC_SEEDS = (0, 1)
-#: Monte Carlo seeds of the slow 5 x 5 sweep
-SLOW_MC_SEEDS = (0, 1, 2, 3, 4)
+#: Monte Carlo seeds of the slow sweep over every variant: seeds 0 and 3 are left out because their
+#: Stage 1 falls back to IPOPT, which makes each of their runs 20-40x as long (120-220 s per variant
+#: on the loaded 2-core machine, against 2-60 s for these); seed 0 stays under P4 above
+SLOW_MC_SEEDS = (1, 2, 4)
 
 # Hand-made weights for the small algebraic problems: light enough that the speed and control
 # bounds stay inactive, so the single-agent optimum is the equality-constrained LQ solution.
 SMALL_Q = np.diag([2.0, 2.0, 1.0, 1.0])
 SMALL_R = np.eye(2)
-
-
-def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Skip ``@pytest.mark.slow`` tests unless ``-m`` mentions ``slow``."""
-    if "slow" in (config.getoption("-m") or ""):
-        return
-    skip = pytest.mark.skip(reason="slow: opt in with -m slow")
-    for item in items:
-        if "slow" in item.keywords:
-            item.add_marker(skip)
 
 
 # -- problem builders ------------------------------------------------------------------------------

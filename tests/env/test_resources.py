@@ -10,8 +10,10 @@ mechanism run) plays one long episode cycling through 20 report profiles. After 
   and ``casadi.Function`` instances;
 - the size of the process-wide :class:`planners.SolverCache`.
 
-A step costs about 0.1-0.5 s (machine load), so the default suite runs 100 steps and the full
-1,000 are ``@pytest.mark.slow``. ``test_the_probe_sees_a_leak`` shows the probe is sensitive.
+A step costs about 0.1-0.5 s (machine load), so 100 steps run under P4 (with the leave-one-out
+pipelines) and the ``@pytest.mark.slow`` 1,000 steps under P1 (the same pipeline without the
+leave-one-out runs, a third of the cost: 476 s of P4 steps on the loaded 2-core machine).
+``test_the_probe_sees_a_leak`` shows the probe is sensitive.
 """
 
 from __future__ import annotations
@@ -64,8 +66,10 @@ def play(env, steps: int, start: int = 0, keep: list | None = None) -> None:
             keep.append(copy.deepcopy(env.last_outcome))
 
 
-def measure(steps: int, leak: bool = False) -> tuple[dict, dict, aam_vcg_env.LandingParallelEnv]:
-    env = aam_vcg_env.parallel_env(scenario="compact", n_agents=2, rounds=WARMUP + steps + 1, outcome_cache_size=0)
+def measure(steps: int, leak: bool = False, variant: str = "P4") -> tuple[dict, dict, aam_vcg_env.LandingParallelEnv]:
+    env = aam_vcg_env.parallel_env(
+        scenario="compact", n_agents=2, variant=variant, rounds=WARMUP + steps + 1, outcome_cache_size=0
+    )
     env.reset(seed=0)
     play(env, WARMUP)
     before = census()
@@ -94,8 +98,9 @@ def test_memory_and_solvers_are_bounded_over_100_steps():
 
 @pytest.mark.slow
 def test_memory_and_solvers_are_bounded_over_1000_steps():
-    before, after, env = measure(1000)
+    before, after, env = measure(1000, variant="P1")
     assert_bounded(before, after, 1000, rss_budget=24 * 2**20)
+    assert env.round == WARMUP + 1000 and env.last_outcome.variant == "P1"
 
 
 def test_the_probe_sees_a_leak():

@@ -2,6 +2,9 @@
 
 Costs are recomputed from ``executed`` and ``scenario`` with ``conftest.quadratic_cost`` (explicit
 loops, independent of ``planners.cost``).
+
+Over 350 lines: the file's layout, its identities for every status and the corruptions the checker
+must report are one subject (the outcome file), kept together.
 """
 
 from __future__ import annotations
