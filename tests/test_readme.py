@@ -38,3 +38,16 @@ def test_python_example_runs(index, capsys, tmp_path, monkeypatch):
     code = python_blocks()[index]
     exec(compile(code, f"README.md python block {index}", "exec"), {})
     assert capsys.readouterr().out.strip(), "an example should print its result"
+
+
+def test_the_test_command_runs_every_test():
+    """The README's (and so CI's) test command deselects nothing: no ``-m``/``-k`` filter, none in
+    the pytest configuration either, and no collection hook that skips ``slow`` tests."""
+    command = quick_start_commands()[1]
+    pytest_args = command.split("pytest", 1)[1].split()
+    assert not {"-m", "-k"} & set(pytest_args) and not any(a.startswith(("-m", "-k")) for a in pytest_args)
+    config = (README.parent / "pyproject.toml").read_text().split("[tool.pytest.ini_options]", 1)[1]
+    addopts = re.search(r'addopts\s*=\s*"([^"]*)"', config)
+    assert addopts is None or not re.search(r"(^|\s)-(m|k)\b", addopts.group(1))
+    conftest = (README.parent / "tests" / "conftest.py").read_text()
+    assert "pytest_collection_modifyitems" not in conftest
