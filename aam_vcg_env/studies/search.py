@@ -70,14 +70,17 @@ def search_best_response(
             method="bounded",
             options={"xatol": refine_tol, "maxiter": max_refine_evals},
         )
-    logs = np.array(sorted(evaluated))
+    logs = sorted(evaluated)
     utilities = np.array([evaluated[x] for x in logs])
+    # the multipliers exactly as utility_of received them (Python's float power: numpy's array power
+    # can differ in the last bit, and a study keys its tasks by these floats)
+    multipliers = np.array([10.0**x for x in logs])
     k = int(np.argmax(utilities))
     return BestResponseResult(
         agent=agent,
-        multiplier=float(10.0 ** logs[k]),
+        multiplier=float(multipliers[k]),
         utility=float(utilities[k]),
         truthful_utility=truthful,
-        multipliers=10.0**logs,
+        multipliers=multipliers,
         utilities=utilities,
     )

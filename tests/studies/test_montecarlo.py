@@ -14,6 +14,7 @@ from conftest import montecarlo_case
 
 import planners
 from aam_vcg_env import cli
+from aam_vcg_env.studies.store import ResultStore
 from aam_vcg_env.studies.tables import TIDY_COLUMNS
 from aam_vcg_env.studies.tasks import build_problem
 from planners import scenarios
@@ -122,3 +123,15 @@ def test_montecarlo_bad_input(tmp_path, capsys):
         assert cli.main(["montecarlo", "--out", str(tmp_path), *args]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and field in err[0], err
+
+
+def test_the_summary_line_adds_up(study):
+    """A fresh study computes every task it counts, once: ``8 tasks (8 computed now, 0 from the store)``,
+    as many as the store's rows and the manifest's total."""
+    out, stdout = study
+    line = stdout.strip().splitlines()[-1]
+    assert line.startswith(
+        f"montecarlo: {RUNS * len(VARIANTS) * 2} tasks ({RUNS * len(VARIANTS) * 2} computed now, 0 "
+    ), line
+    with ResultStore(out) as store:
+        assert len(store) == RUNS * len(VARIANTS) * 2

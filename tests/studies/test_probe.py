@@ -5,6 +5,8 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import re
+import sqlite3
 from pathlib import Path
 
 import numpy as np
@@ -36,10 +38,35 @@ def run_cli(argv) -> str:
 
 
 @pytest.fixture(scope="module")
-def probe_dir(tmp_path_factory) -> Path:
+def probe_first(tmp_path_factory) -> tuple[Path, str]:
+    """The first run of the probe: its results directory and its standard output."""
     out = tmp_path_factory.mktemp("probe")
-    run_cli([*ARGV, "--workers", "1", "--out", str(out)])
-    return out
+    return out, run_cli([*ARGV, "--workers", "1", "--out", str(out)])
+
+
+@pytest.fixture(scope="module")
+def probe_dir(probe_first) -> Path:
+    return probe_first[0]
+
+
+def summary_counts(stdout: str, kind: str) -> tuple[int, int, int]:
+    """``(total, computed, from the store)`` of a study's last line:
+    ``KIND: N tasks (C computed now, S from the store); results in DIR``."""
+    line = stdout.strip().splitlines()[-1]
+    found = re.fullmatch(rf"{kind}: (\d+) tasks \((\d+) computed now, (\d+) from the store\); results in .*", line)
+    assert found, line
+    return tuple(int(g) for g in found.groups())
+
+
+def test_the_summary_line_adds_up(probe_first):
+    """A fresh probe computes every task it counts, once: total == computed == the store's rows, none
+    from the store (the search's refinement points are the same floats the tables are keyed by)."""
+    out, stdout = probe_first
+    total, computed, cached = summary_counts(stdout, "probe")
+    with sqlite3.connect(out / "store.sqlite") as conn:
+        rows = conn.execute("SELECT COUNT(*) FROM results").fetchone()[0]
+    assert computed == total == rows and cached == 0, (total, computed, cached, rows)
+    assert json.loads((out / "study.json").read_text())["tasks"] == {"total": total, "computed": total, "from_store": 0}
 
 
 def test_probe_regret_tables(probe_dir):
