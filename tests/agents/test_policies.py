@@ -179,3 +179,20 @@ def test_search_refines_an_off_grid_maximum_beyond_the_grid():
 def test_search_refuses_a_grid_of_one_point():
     with pytest.raises(ValueError, match="grid_size"):
         search_best_response(lambda lam: 0.0, grid_size=1)
+
+
+def test_search_returns_exactly_the_multipliers_it_evaluated():
+    """The curve's multipliers are the very floats ``utility_of`` received: a study keys its tasks by
+    them, so a last-bit difference (numpy's array power against Python's, 5 % of values in [-2, 2])
+    would make the tables name tasks the search never ran (the probe's count of 51 tasks against 53
+    computed)."""
+    for peak in np.linspace(-1.9, 1.9, 20):
+        seen: list[float] = []
+
+        def utility_of(lam: float, peak=peak, seen=seen) -> float:
+            seen.append(lam)
+            return -((np.log10(lam) - peak) ** 2)
+
+        result = search_best_response(utility_of, refine_tol=1e-4, max_refine_evals=20)
+        assert set(result.multipliers.tolist()) == set(seen), peak
+        assert result.multiplier in seen
