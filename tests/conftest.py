@@ -6,8 +6,13 @@ memory and in a directory shared by all xdist workers, guarded by a file lock, s
 worker needs a run first computes it and the other one loads the pickle. Runs are deterministic
 (pinned by ``test_mechanism_nominal.py``), so it does not matter which process computed them.
 
-Tests marked ``slow`` are skipped unless selected with ``-m slow`` (or any ``-m`` expression
-naming ``slow``), as ``pyproject.toml`` documents ("opt-in with -m slow").
+Tests marked ``slow`` (the Monte Carlo sweep over every variant, 1,000 environment steps of
+memory, the N = 5 Stage-1 basin, PPO learning) run in the default suite and in CI like every
+other test; ``-m "not slow"`` deselects them for a quick local loop.
+
+Over 350 lines: the shared builders, the independent checks (LQ optimum, cost, safety at and
+between the samples) and the session caches of every mechanism run the suite shares (nominal,
+Monte Carlo, compact, hand-made, one outcome of each status) belong in one conftest.
 """
 
 from __future__ import annotations
@@ -25,25 +30,17 @@ import pytest
 import planners
 from planners import scenarios
 
-#: Monte Carlo seeds run in the default suite (all variants of these are in the slow sweep too)
+#: Monte Carlo seeds run under P4 (one of them, 0, needs the IPOPT fallback of Stage 1)
 DEFAULT_MC_SEEDS = (0, 1)
-#: Monte Carlo seeds of the slow 5 x 5 sweep
-SLOW_MC_SEEDS = (0, 1, 2, 3, 4)
+#: Monte Carlo seeds of the slow sweep over every variant: seeds 0 and 3 are left out because their
+#: Stage 1 falls back to IPOPT, which makes each of their runs 20-40x as long (120-220 s per variant
+#: on the loaded 2-core machine, against 2-60 s for these); seed 0 stays under P4 above
+SLOW_MC_SEEDS = (1, 2, 4)
 
 # Hand-made weights for the small algebraic problems: light enough that the speed and control
 # bounds stay inactive, so the single-agent optimum is the equality-constrained LQ solution.
 SMALL_Q = np.diag([2.0, 2.0, 1.0, 1.0])
 SMALL_R = np.eye(2)
-
-
-def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Skip ``@pytest.mark.slow`` tests unless ``-m`` mentions ``slow``."""
-    if "slow" in (config.getoption("-m") or ""):
-        return
-    skip = pytest.mark.skip(reason="slow: opt in with -m slow")
-    for item in items:
-        if "slow" in item.keywords:
-            item.add_marker(skip)
 
 
 # -- problem builders ------------------------------------------------------------------------------
@@ -134,6 +131,72 @@ def quadratic_cost(states, controls, goal, Q, Qf, R) -> float:
         total += float(e @ Q @ e) + float(controls[k] @ R @ controls[k])
     e = states[-1] - goal
     return total + float(e @ Qf @ e)
+
+
+#: the slack of the independent safety check (metres, m/s, m/s^2): the planner's own tolerance
+SAFETY_TOL = 1e-6
+
+
+def _quartic_min_on_interval(c0: np.ndarray, c1: np.ndarray, c2: np.ndarray, dt: float) -> float:
+    """``min_{0 <= t <= dt} ||c0 + c1 t + c2 t^2||`` by the roots of the derivative of its square."""
+    derivative = [4 * c2 @ c2, 6 * c1 @ c2, 2 * (c1 @ c1 + 2 * c0 @ c2), 2 * c0 @ c1]
+    ts = [0.0, dt]
+    if np.any(np.abs(derivative) > 0):
+        ts += [t.real for t in np.roots(np.trim_zeros(derivative, "f")) if abs(t.imag) < 1e-9 and 0 < t.real < dt]
+    return min(float(np.linalg.norm(c0 + c1 * t + c2 * t * t)) for t in ts)
+
+
+def continuous_distance(p: np.ndarray, v: np.ndarray, u: np.ndarray, dt: float) -> float:
+    """The minimum over continuous time of ``||p(t)||`` for the relative zero-order-hold curve with
+    samples ``p (T+1, 2)``, velocities ``v (T+1, 2)`` and accelerations ``u (T, 2)``: on each interval
+    ``p(t) = p_k + v_k t + u_k t^2 / 2`` exactly (no code of :mod:`planners.safety`)."""
+    return min(_quartic_min_on_interval(p[k], v[k], 0.5 * u[k], dt) for k in range(u.shape[0]))
+
+
+def independent_violations(
+    problem: planners.Problem, states: np.ndarray, controls: np.ndarray, continuous: bool = False
+) -> list[str]:
+    """The safety conditions of DESIGN section 3, recomputed here with explicit loops (not
+    :func:`planners.check_safety`): pairwise distance ``>= 2r`` and obstacle clearance ``>= r`` at
+    the samples and, with ``continuous``, over continuous time; speed and control bounds; the
+    dynamics residual; start and landing. Non-finite trajectories are one violation."""
+    if not (np.all(np.isfinite(states)) and np.all(np.isfinite(controls))):
+        return ["trajectories are not finite"]
+    out = []
+    n, r, dt = problem.n_agents, problem.radius, problem.dynamics.dt
+    pos, vel = states[:, :, :2], states[:, :, 2:]
+    for i in range(n):
+        for j in range(i + 1, n):
+            d = np.sqrt(((pos[i] - pos[j]) ** 2).sum(axis=1)).min()
+            if d < 2 * r - SAFETY_TOL:
+                out.append(f"pair {i},{j} at the samples: {d}")
+            if continuous:
+                d = continuous_distance(pos[i] - pos[j], vel[i] - vel[j], controls[i] - controls[j], dt)
+                if d < 2 * r - SAFETY_TOL:
+                    out.append(f"pair {i},{j} between the samples: {d}")
+        for o in problem.obstacles:
+            centre = np.asarray(o.center, dtype=float)
+            c = np.sqrt(((pos[i] - centre) ** 2).sum(axis=1)).min() - o.radius
+            if c < r - SAFETY_TOL:
+                out.append(f"agent {i} obstacle at the samples: {c}")
+            if continuous:
+                c = continuous_distance(pos[i] - centre, vel[i], controls[i], dt) - o.radius
+                if c < r - SAFETY_TOL:
+                    out.append(f"agent {i} obstacle between the samples: {c}")
+    if np.abs(vel).max() > problem.dynamics.v_max + SAFETY_TOL:
+        out.append("speed")
+    if controls.size and np.abs(controls).max() > problem.dynamics.u_max + SAFETY_TOL:
+        out.append("control")
+    p_next = pos[:, :-1] + dt * vel[:, :-1] + 0.5 * dt**2 * controls
+    v_next = vel[:, :-1] + dt * controls
+    if max(np.abs(pos[:, 1:] - p_next).max(), np.abs(vel[:, 1:] - v_next).max()) > SAFETY_TOL:
+        out.append("dynamics")
+    for i, agent in enumerate(problem.agents):
+        if np.abs(states[i, 0] - agent.x0).max() > SAFETY_TOL:
+            out.append(f"agent {i} start")
+        if np.abs(states[i, agent.landing_step :] - agent.goal).max() > SAFETY_TOL:
+            out.append(f"agent {i} landing")
+    return out
 
 
 def montecarlo_case(seed: int) -> tuple[planners.Problem, list[float], int]:
@@ -239,5 +302,56 @@ def compact_run(run_cache) -> Callable[..., planners.Outcome]:
         lam = scenarios.nominal_multipliers(n_agents) if multipliers is None else multipliers
         key = f"compact{n_agents}-{variant}-{lam}" + "".join(f"-{k}={v}" for k, v in sorted(options.items()))
         return run_cache.get(key, lambda: planners.run(problem, lam, variant, **options))
+
+    return get
+
+
+# -- one real outcome of every status ----------------------------------------------------------------------
+def _first_status(status: str, problem: planners.Problem, lam, variant: str, limits: range) -> planners.Outcome:
+    """The first ``qp_max_iter`` in ``limits`` whose run ends in ``status`` (the fault routes of
+    ``tests/planners/test_faults.py``: a limit the allocation's QPs meet and a later QP does not)."""
+    for limit in limits:
+        outcome = planners.run(problem, lam, variant, qp_max_iter=limit)
+        if outcome.status.value == status:
+            return outcome
+    pytest.fail(f"no qp_max_iter in {limits} reaches {status}")
+
+
+def _pivot_failed_outcome() -> planners.Outcome:
+    """compact(3) under P3 at a QP iteration limit a leave-one-out run misses, with no retried orders."""
+    retries = planners.passing_orders.RETRY_ORDERS
+    planners.passing_orders.RETRY_ORDERS = 0
+    try:
+        return _first_status("pivot_failed", scenarios.get("compact", n_agents=3), [1, 1, 100], "P3", range(6, 30))
+    finally:
+        planners.passing_orders.RETRY_ORDERS = retries
+
+
+def _status_route(status: str) -> planners.Outcome:
+    compact2, compact3 = scenarios.get("compact", n_agents=2), scenarios.get("compact", n_agents=3)
+    stuck = planners.AgentSpec([0.0, 0, 0, 0], [10.5, 0, 0, 0], 10, np.eye(4), np.eye(4), np.eye(2))
+    routes: dict[str, Callable[[], planners.Outcome]] = {
+        "ok": lambda: planners.run(compact2, [1, 100], "P4"),
+        # 10.5 m in 1 s from rest needs v_max from step 0: Stage 1 is infeasible
+        "stage1_failed": lambda: planners.run(planners.Problem(agents=(stuck,)), [1], "P4"),
+        "corridor_failed": lambda: planners.run(compact2, [1, 100], "P5", qp_max_iter=1),
+        "final_infeasible": lambda: planners.run(compact3, [1, 1, 1], "P4", bounded_mixing=False),
+        "execution_failed": lambda: _first_status(
+            "execution_failed", compact2, [[1.0, 1.0], [0.01, 100.0]], "P4", range(6, 30)
+        ),
+        "pivot_failed": _pivot_failed_outcome,
+        "unsafe": lambda: planners.run(compact3, [1, 1, 100], "P4", continuous_safety=True),
+    }
+    return routes[status]()
+
+
+@pytest.fixture(scope="session")
+def status_outcome(run_cache) -> Callable[[str], planners.Outcome]:
+    """``status_outcome(status)``: a real outcome (no mock) that ends in ``status``, once per session."""
+
+    def get(status: str) -> planners.Outcome:
+        outcome = run_cache.get(f"status-{status}", lambda: _status_route(status))
+        assert outcome.status.value == status, (outcome.status, outcome.message)
+        return outcome
 
     return get
