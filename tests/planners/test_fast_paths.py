@@ -10,6 +10,7 @@ import planners
 from planners import scenarios
 from planners.allocation import solve_stage1
 from planners.initial_guess import initial_guess
+from planners.passing_orders import candidate_orders
 from planners.problem import as_report_multipliers, reported_weights
 from planners.results import TrajectorySet
 from planners.safety import check_safety, pairwise_min_distance
@@ -44,9 +45,22 @@ def test_opti_baseline_solves_and_is_feasible(compact3, baseline):
     stage1_feasible(problem, baseline)
 
 
+class LocalOptimumGap(Exception):
+    """The one failure the strict xfail expects: a local optimum above the reference, of the documented size."""
+
+
+def assert_not_above(objective: float, reference: float, rtol: float, documented: tuple[float, float]) -> None:
+    """``objective <= reference (1 + rtol)``; a gap inside ``documented`` raises :class:`LocalOptimumGap`,
+    any other gap fails as an assertion (so neither a solver failure nor a new gap passes as the known one)."""
+    gap = objective / reference - 1
+    if gap > rtol:
+        assert documented[0] <= gap <= documented[1], f"gap {gap:.3%} is not the documented local optimum"
+        raise LocalOptimumGap(f"{gap:.3%} above the reference")
+
+
 LOCAL_OPTIMUM = pytest.mark.xfail(
     strict=True,
-    raises=AssertionError,
+    raises=LocalOptimumGap,
     reason="known limitation: from the documented staggered guess IPOPT ends in a local optimum 0.74 % "
     "above the Opti cold start on compact-3 (SCP from the same guess finds the better one)",
 )
@@ -59,7 +73,7 @@ def test_stage1_agrees_with_the_baseline(compact3, baseline, solver):
     fast = solve_stage1(problem, weights, planners.SolverCache(), solver=solver)
     assert fast.record.success, fast.record
     stage1_feasible(problem, fast)
-    assert fast.objective <= baseline.objective * (1 + 1e-3), (fast.objective, baseline.objective)
+    assert_not_above(fast.objective, baseline.objective, 1e-3, (0.005, 0.01))
 
 
 def test_scp_matches_ipopt_on_the_nominal_case():
@@ -106,19 +120,23 @@ def test_scp_recovers_from_a_guess_whose_tangent_qp_is_infeasible():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    raises=AssertionError,
-    reason="known limitation: on paper-scaling N = 5 with the nominal x100 misreport SCP keeps the "
-    "staggered guess's queue and converges 10 % above IPOPT from the same guess (a fixed point: 60 more "
-    "QPs gain nothing; IPOPT started there reaches 0.8 % below IPOPT's own result)",
-)
-def test_scp_not_above_ipopt_on_scaling_five_with_the_misreport():
+def test_the_order_search_is_not_above_ipopt_on_scaling_five_with_the_misreport():
+    """From the documented guess SCP keeps its queue and ends 10 % above IPOPT on paper-scaling N = 5
+    with the nominal x100 misreport (a fixed point: more QPs gain nothing). The passing-order search
+    fixes it: the best of the first two candidate orders (the guess, then one swap) is below IPOPT's
+    result from the guess (0.8 % below, measured)."""
     problem = scenarios.get("paper-scaling", n_agents=5)
     lam = as_report_multipliers(scenarios.nominal_multipliers(5), 5)
     weights = [reported_weights(a, lam[i]) for i, a in enumerate(problem.agents)]
     cache = planners.SolverCache()
-    scp = solve_stage1(problem, weights, cache, solver="scp")
     ipopt = solve_stage1(problem, weights, cache, solver="ipopt")
-    assert scp.record.success and ipopt.record.success
-    assert scp.objective <= ipopt.objective * (1 + 1e-3), (scp.objective, ipopt.objective)
+    assert ipopt.record.success, ipopt.record
+    results = [
+        solve_stage1(problem, weights, cache, TrajectorySet(*initial_guess(problem, order)), "scp")
+        for order in candidate_orders(problem, 2)
+    ]
+    assert all(r.record.success for r in results), [r.record for r in results]
+    assert results[0].objective > ipopt.objective * 1.05  # the guess alone: the known 10 % gap is still there
+    best = min(results, key=lambda r: r.objective)
+    stage1_feasible(problem, best)
+    assert best.objective <= ipopt.objective * (1 + 1e-5), (best.objective, ipopt.objective)
