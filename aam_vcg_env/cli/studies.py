@@ -111,6 +111,7 @@ def _probe(args: argparse.Namespace) -> int:
         max_refine_evals=args.refine_evals,
         failure_utility=args.failure_utility,
         pay_tol=args.pay_tol,
+        profile=None if args.profile == "truthful" else args.profile,
     )
     return _done(result)
 
@@ -192,6 +193,11 @@ def add_study_commands(sub: argparse._SubParsersAction) -> None:
     probe.add_argument("--refine-evals", type=int, default=12, help="refinement iterations per search")
     probe.add_argument("--failure-utility", type=float, default=-10.0, help="utility of a failed run, in units of s_i")
     probe.add_argument("--pay-tol", type=float, default=1e-6, help="relative regret above which a misreport pays")
+    probe.add_argument(
+        "--profile", default="truthful", metavar="truthful|1,1,100|FILE|MODEL",
+        help="the others' reports in every search: truthful, multipliers, a .json profile (examples/marl_ppo.py's "
+        "profile.json) or a saved SB3 model (.zip, or a folder of agent_<i>.zip); tables probe_gains, probe_nashconv",
+    )  # fmt: skip
     _common(probe, "probe")
     probe.set_defaults(handler=_guard(_probe))
 

@@ -35,6 +35,7 @@ from aam_vcg_env.rendering import study_figures as figures
 from aam_vcg_env.rewards import USABLE_STATUSES, utility_scale
 from aam_vcg_env.studies.common import Study, StudyResult, StudySettings
 from aam_vcg_env.studies.executors import default_workers
+from aam_vcg_env.studies.exploitability import gains_table, nash_conv_table, resolve_profile
 from aam_vcg_env.studies.search import BestResponseResult, search_best_response
 from aam_vcg_env.studies.tables import console_table, save_summary, tidy_table, write_table
 from aam_vcg_env.studies.tasks import MONTECARLO, Task, build_problem, scenario_spec
@@ -58,8 +59,10 @@ def grid_multipliers(multiplier_range: Sequence[float], grid_size: int) -> list[
     return sorted(set(values) | {1.0})
 
 
-def _profile_label(agent: int, lam: float) -> str:
-    return "truthful" if lam == 1.0 else f"agent{agent + 1}:lambda={lam:.6g}"
+def _profile_label(agent: int, lam: float, base: np.ndarray | None = None) -> str:
+    if base is None or np.all(base == 1.0):
+        return "truthful" if lam == 1.0 else f"agent{agent + 1}:lambda={lam:.6g}"
+    return "profile" if lam == base[agent] else f"profile+agent{agent + 1}:lambda={lam:.6g}"
 
 
 def run_probe(
@@ -76,8 +79,11 @@ def run_probe(
     max_refine_evals: int = 12,
     failure_utility: float = -10.0,
     pay_tol: float = 1e-6,
+    profile: str | Sequence[float] | None = None,
 ) -> StudyResult:
-    """Run (or resume) the probe; tables ``probe`` (tidy), ``regret``, ``summary``, ``distribution``."""
+    """Run (or resume) the probe; tables ``probe`` (tidy), ``regret``, ``summary``, ``distribution``,
+    ``gains`` and ``nash_conv`` (best responses against ``profile``, see
+    :func:`aam_vcg_env.studies.exploitability.resolve_profile`; truthful by default)."""
     for v in variants:
         check_variant(v, "variants")
     lo, hi = (float(v) for v in multiplier_range)
@@ -94,12 +100,15 @@ def run_probe(
     else:
         cases = [(0, None)]
     problems = {k: build_problem(spec, s) for k, s in cases}
+    base = resolve_profile(profile, problems)  # the others' reports in every search (truthful by default)
     parameters = {
         "scenario": spec, "scenarios": len(cases), "seed": seed if spec["name"] == MONTECARLO else None,
         "variants": list(variants), "range": [lo, hi], "grid": grid_size, "refine": refine,
         "refine_tol": refine_tol, "max_refine_evals": max_refine_evals, "failure_utility": failure_utility,
         "pay_tol": pay_tol, "options": settings.options,
     }  # fmt: skip
+    if profile is not None:
+        parameters["profile"] = {"spec": str(profile), "multipliers": {str(k): v.tolist() for k, v in base.items()}}
     with Study("probe", settings, parameters) as study:
         if spec["name"] != MONTECARLO and n_scenarios > 1:
             study.log(f"{spec['name']} is a single scenario: probing it once (--scenarios applies to {MONTECARLO})")
@@ -107,11 +116,11 @@ def run_probe(
         searches = [(k, s, v, i) for k, s in cases for v in variants for i in range(problems[k].n_agents)]
 
         def task_of(k, s, variant, agent, lam) -> Task:
-            profile = [1.0] * problems[k].n_agents
-            profile[agent] = float(lam)
-            return Task.make(spec, variant, profile, settings.options, s)
+            reports = [float(x) for x in base[k]]
+            reports[agent] = float(lam)
+            return Task.make(spec, variant, reports, settings.options, s)
 
-        batch = [task_of(k, s, v, i, lam) for k, s, v, i in searches for lam in grid]
+        batch = [task_of(k, s, v, i, lam) for k, s, v, i in searches for lam in sorted({*grid, base[k][i]})]
         study.runner.run_batch(batch, "probe grid")
 
         scales = {k: utility_scale(p) for k, p in problems.items()}
@@ -156,17 +165,20 @@ def run_probe(
 
         entries = []
         for (k, s, v, i), br in zip(searches, found, strict=True):
-            for lam in br.multipliers:
-                deviator = None if lam == 1.0 else i
-                entries.append(
-                    (task_of(k, s, v, i, lam), {"run": k, "profile": _profile_label(i, lam), "deviator": deviator})
-                )
+            for lam in sorted({*br.multipliers, base[k][i]}):
+                deviator = None if lam == base[k][i] else i
+                label = _profile_label(i, lam, base[k])
+                entries.append((task_of(k, s, v, i, lam), {"run": k, "profile": label, "deviator": deviator}))
         results = {t.key: study.runner.evaluate(t) for t, _ in entries}
         tidy = tidy_table("probe", entries, results)
         study.add_data(write_table(tidy, study.out / "probe.parquet", csv=settings.csv))
 
         regret = regret_table(searches, found, problems, task_of, results, pay_tol)
         study.add_data(write_table(regret, study.out / "probe_regret.parquet", csv=settings.csv))
+        utility_at = _profile_utility(task_of, results, base, scales, failure_utility)
+        gains = gains_table(searches, found, base, utility_at)
+        study.add_data(write_table(gains, study.out / "probe_gains.parquet", csv=settings.csv))
+        nash = nash_conv_table(gains)
         summary = summary_table(regret, refine_tol)
         distribution = distribution_table(regret, refine_tol)
         curves = curve_table(searches, found)
@@ -198,6 +210,13 @@ def run_probe(
         study.add_table(
             save_summary(summary, study.out, "probe_summary", titles["probe_summary"], summary_formats, note)
         )
+        what_profile = "truthful" if profile is None else f"--profile {profile}"
+        nash_title = f"NashConv of the {what_profile} profile: sum of the agents' best-response gains ({what})"
+        gains_title = f"Best-response gains against the {what_profile} profile ({what})"
+        gains_formats = {**regret_formats, "profile_multiplier": ".4g", "u_profile": ",.1f", "gain": ",.4g"}
+        nash_formats = {"nash_conv": ",.4g", "nash_conv_rel": ".3g", "max_gain": ",.4g"}
+        study.add_table(save_summary(gains, study.out, "probe_gains", gains_title, gains_formats))
+        study.add_table(save_summary(nash, study.out, "probe_nashconv", nash_title, nash_formats))
         regret_display = regret.drop(columns=["scenario"])
         study.add_table(save_summary(regret_display, study.out, "probe_regret", titles["probe_regret"], regret_formats))
         study.add_table(save_summary(distribution, study.out, "probe_br_distribution", titles["probe_br_distribution"]))
@@ -205,6 +224,8 @@ def run_probe(
             print(console_table(summary, titles["probe_summary"], summary_formats))
             print(console_table(regret_display, titles["probe_regret"], regret_formats))
             print(console_table(distribution, titles["probe_br_distribution"]))
+            print(console_table(gains, gains_title, gains_formats))
+            print(console_table(nash, nash_title, nash_formats))
         if settings.figures:
             study.add_figure(
                 figures.save_figure(figures.probe_curves_figure(curves), study.out / "probe_curves.png"),
@@ -221,7 +242,21 @@ def run_probe(
             f"{study.runner.computed} tasks computed, {study.runner.cached} from the store; results in {study.out}"
         )
         tables = {"probe": tidy, "regret": regret, "summary": summary, "distribution": distribution, "curves": curves}
+        tables.update(gains=gains, nash_conv=nash)
         return study.result(tables, manifest)
+
+
+def _profile_utility(task_of, results, base, scales, failure_utility: float):
+    """``(k, s, variant, agent) -> u_i`` at the profile (a failed run counts as the failure utility)."""
+
+    def utility_at(k, s, variant, agent) -> float:
+        result = results[task_of(k, s, variant, agent, base[k][agent]).key]
+        u = result["utility"][agent]
+        if result["status"] in _USABLE and u is not None and np.isfinite(u):
+            return float(u)
+        return float(failure_utility * scales[k][agent])
+
+    return utility_at
 
 
 def regret_table(searches, found, problems, task_of, results, pay_tol: float) -> pd.DataFrame:
