@@ -112,10 +112,15 @@ def test_worker_processes_step_the_same_rollouts():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("variant", "low", "high"), [("P1", 1.5, 100.0), ("P4", 0.5, 2.0)])
+@pytest.mark.parametrize(("variant", "low", "high"), [("P1", 3.0, 100.0), ("P4", 0.3, 2.0)])
 def test_learned_multipliers_move_under_p1_and_stay_near_one_under_p4(variant, low, high):
-    """compact-3, 1,500 agent steps, seed 0 (measured: README, "Every agent learns at once")."""
+    """compact-3, 1,500 agent steps, seed 0, shared policy: measured 8.58 for every agent under P1 and
+    0.549 under P4 (commit e3d7a2e; 0.646 after 3,000 steps). Under P4 the learned report sits a little
+    below 1: overstating costs more than understating there, so PPO's exploration noise tilts the
+    mean down; the band is a factor 1/3 .. 2 around the truth. P6 is not in this test: its utility
+    is flat in the report over wide ranges (truth is weakly dominant), so PPO drifts there."""
     training = train(1500, seed=0, scenario="compact", n_agents=3, variant=variant, ppo=dict(PPO_DEFAULTS))
     obs, codec = observations(3)
     learned = learned_multipliers(training, obs, codec)
+    print(variant, "learned multipliers", learned)
     assert np.all((learned >= low) & (learned <= high)), learned
