@@ -18,7 +18,10 @@ Scenarios: ``paper-montecarlo`` draws ``scenarios`` of them from the seeds ``see
 Outputs: ``probe.parquet`` (tidy, every evaluated profile), ``probe_regret.parquet`` and the
 tables ``probe_regret`` (per scenario, variant and agent), ``probe_summary`` (per variant: mean
 and max regret, share where a misreport pays, best-response multipliers) and
-``probe_br_distribution``; figures ``probe_curves.png`` and ``probe_best_response.png``.
+``probe_br_distribution``; figures ``probe_curves.png`` and ``probe_best_response.png``. With
+``profile`` (``aam-vcg probe --profile``) the others report that profile instead of the truth;
+``probe_gains`` (and ``.parquet``) and ``probe_nashconv`` hold each agent's best-response gain over
+its report in the profile and their sum (:mod:`aam_vcg_env.studies.exploitability`).
 """
 
 from __future__ import annotations
