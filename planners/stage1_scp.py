@@ -270,7 +270,7 @@ class CentralSCP:
                 retry = self._step(problem, data, directions, required, active, self._coarse_qp, None)
                 failure = f"{step.failure}; coarse retry {retry.failure}" if retry.failure else ""
                 step, coarse_steps, retried = (
-                    _Step(retry.z, retry.slack, failure, step.solves + retry.solves),
+                    _Step(retry.z, retry.slack, failure, step.solves + retry.solves, retry.items, retry.duals),
                     coarse_steps + 1,
                     True,
                 )
@@ -294,7 +294,9 @@ class CentralSCP:
             moved = float(np.max(np.abs(step.z[positions] - anchor[positions])))
             previous, z, value = z, step.z, new_value
             anchor, anchor_value = z, value
-            kkt = self._stationarity(problem, data, step, directions, required) if qp is self._fine_qp else np.inf
+            # the KKT test is for plain fine steps (a step retried coarse cannot converge anyway)
+            fine = qp is self._fine_qp and not retried and step.items is not None
+            kkt = self._stationarity(problem, data, step, directions, required) if fine else np.inf
             _log.debug(
                 "iteration %d: %s step J %.12f change %.1e moved %.1e, %d QPs, %d of %d rows, kkt %.1e",
                 *(iterations, "coarse" if qp is self._coarse_qp else "fine", new_value, change, moved),

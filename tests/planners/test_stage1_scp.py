@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import planners
 from planners import scenarios
 from planners.initial_guess import initial_guess
 from planners.problem import reported_weights
@@ -70,3 +71,15 @@ def test_screened_rows_give_the_unscreened_solution(inter_sample):
         assert pairwise_min_distance(states[..., :2]) >= 2 * problem.radius + problem.separation_margin - 1e-6
     tight, full = results[0.05].objective, results[np.inf].objective
     assert abs(tight - full) <= 1e-6 * abs(full), (tight, full)
+
+
+def test_a_fine_step_retried_coarse_keeps_its_rows():
+    """Monte Carlo draw 31 with its x100 misreport: in one leave-one-out Stage 1 a fine QP stalls and is
+    retried coarse. The retried step kept no rows, and the KKT test of the next line then raised a
+    TypeError out of planners.run (found by the full-size Monte Carlo); now the run is ok."""
+    problem, liar = scenarios.montecarlo_case(31)
+    multipliers = [1.0] * problem.n_agents
+    multipliers[liar] = 100.0
+    outcome = planners.run(problem, multipliers, "P4")
+    assert outcome.status is planners.Status.OK, outcome.message
+    assert any("retried coarse" in r.return_status for r in outcome.solver_records if r.stage == "stage1")
