@@ -155,12 +155,15 @@ def test_a_study_killed_at_random_points_and_inside_transactions_resumes_to_the_
     for kind in ("transaction", "outside", "transaction", "outside", "transaction", "to the end"):
         kill_at = int(rng.integers(1, 3)) if kind == "transaction" else 0
         process = child(small_sweep_argv(out), KILL_AT_COMMIT=str(kill_at))
-        if kind == "outside":  # a random moment: after 0-2 more commits and a random pause (0 commits: start-up)
-            wanted, deadline = len(before) + int(rng.integers(0, 3)), time.monotonic() + 600
+        if kind == "outside":  # a random moment: after 0-2 more commits and a short random pause (0: start-up)
+            # at least 3 tasks stay left, and the pause is far shorter than a task, so the kill always
+            # lands before the study ends (a longer pause let a fast machine finish the sweep first)
+            wanted = min(len(before) + int(rng.integers(0, 3)), SMALL_TOTAL - 3)
+            deadline = time.monotonic() + 600
             while stored_rows(out / "store.sqlite") < wanted and process.poll() is None:
                 assert time.monotonic() < deadline, "the study stopped committing"
-                time.sleep(0.01)
-            time.sleep(float(rng.uniform(0.0, 0.3)))
+                time.sleep(0.005)
+            time.sleep(float(rng.uniform(0.0, 0.02)))
             if process.poll() is None:
                 os.killpg(process.pid, signal.SIGKILL)
         _, stderr = process.communicate(timeout=600)
