@@ -13,7 +13,7 @@ from pathlib import Path
 
 import planners
 from aam_vcg_env.cli.mechanism_flags import add_mechanism_flags, mechanism_options
-from aam_vcg_env.studies.common import StudySettings
+from aam_vcg_env.studies.common import StudySettings, comma_numbers
 from planners.options import check_variants
 
 DEFAULT_RESULTS = Path("results")
@@ -21,13 +21,6 @@ DEFAULT_RESULTS = Path("results")
 
 def _variants(text: str) -> list[str]:
     return check_variants(v.strip().upper() for v in text.split(",") if v.strip())
-
-
-def _numbers(text: str, field: str) -> list[float]:
-    try:
-        return [float(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise planners.ValidationError(field, f"expected numbers separated by commas, got {text!r}") from None
 
 
 def _settings(args: argparse.Namespace, study: str) -> StudySettings:
@@ -69,7 +62,7 @@ def _sweep(args: argparse.Namespace) -> int:
         variants=_variants(args.variants),
         agent=args.agent,
         multipliers=args.multipliers,
-        others=_numbers(args.others, "others") if args.others else None,
+        others=comma_numbers(args.others, "others") if args.others else None,
         snapshot=args.snapshot,
     )
     return _done(result)
@@ -94,7 +87,7 @@ def _montecarlo(args: argparse.Namespace) -> int:
 def _probe(args: argparse.Namespace) -> int:
     from aam_vcg_env.studies.probe import run_probe
 
-    multiplier_range = _numbers(args.range, "range")
+    multiplier_range = comma_numbers(args.range, "range")
     if len(multiplier_range) != 2:
         raise planners.ValidationError("range", f"expected LO,HI, got {args.range!r}")
     result = run_probe(

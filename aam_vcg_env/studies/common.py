@@ -29,6 +29,16 @@ from aam_vcg_env.studies.store import ResultStore
 from aam_vcg_env.studies.tables import write_json
 from aam_vcg_env.studies.tasks import Task, normalize_options
 
+
+def comma_numbers(text: str, field: str, expected: str = "numbers separated by commas") -> list[float]:
+    """``"1,1,100"`` -> ``[1.0, 1.0, 100.0]``; a :class:`planners.ValidationError` naming ``field`` (and
+    saying what was ``expected``) when an item is not a number."""
+    try:
+        return [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise planners.ValidationError(field, f"expected {expected}, got {text!r}") from None
+
+
 MANIFEST = "study.json"
 MANIFEST_SCHEMA = "aam-vcg/study/1"
 

@@ -23,7 +23,7 @@ import pandas as pd
 
 import planners
 from aam_vcg_env.rendering import study_figures as figures
-from aam_vcg_env.studies.common import Study, StudyResult, StudySettings
+from aam_vcg_env.studies.common import Study, StudyResult, StudySettings, comma_numbers
 from aam_vcg_env.studies.tables import console_table, save_summary, tidy_table, write_table
 from aam_vcg_env.studies.tasks import MONTECARLO, Task, build_problem, scenario_spec
 from planners.options import check_variant
@@ -41,12 +41,7 @@ def parse_grid(text: str) -> list[float]:
             raise planners.ValidationError("multipliers", f"LOGSPACE needs K >= 1, got {k}")
         values = [float(10.0**x) for x in np.linspace(a, b, k)]
     else:
-        try:
-            values = [float(v) for v in text.split(",") if v.strip()]
-        except ValueError:
-            raise planners.ValidationError(
-                "multipliers", f"expected LOGSPACE(a,b,K) or numbers separated by commas, got {text!r}"
-            ) from None
+        values = comma_numbers(text, "multipliers", "LOGSPACE(a,b,K) or numbers separated by commas")
     if not values or not all(np.isfinite(v) and v > 0 for v in values):
         raise planners.ValidationError("multipliers", f"need positive finite multipliers, got {text!r}")
     return sorted(set(values))
