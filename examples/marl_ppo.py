@@ -32,6 +32,7 @@ from rich.console import Console
 from rich.table import Table
 
 import aam_vcg_env
+import planners
 from aam_vcg_env.studies.exploitability import nash_conv
 from agents.marl import Curve, train
 
@@ -40,7 +41,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default="compact", help="scenario name or file (default compact)")
     parser.add_argument("--agents", type=int, default=3, help="agent count for scenario families (default 3)")
-    parser.add_argument("--variant", default="P1", choices=["P1", "P2", "P3", "P4", "P5", "P6"])
+    parser.add_argument("--variant", default="P1", choices=planners.VARIANTS)
     parser.add_argument("--steps", type=int, default=960, help="agent steps in all (steps / N mechanism runs per copy)")
     parser.add_argument("--independent", action="store_true", help="one PPO policy per agent (default: one shared)")
     parser.add_argument("--copies", type=int, default=1, help="copies of the env stepped together (default 1)")

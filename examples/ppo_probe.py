@@ -25,6 +25,7 @@ from rich.console import Console
 from rich.table import Table
 from stable_baselines3 import PPO
 
+import planners
 from aam_vcg_env import SingleReportEnv
 
 
@@ -32,7 +33,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default="paper-nominal", help="scenario name or file (default paper-nominal)")
     parser.add_argument("--agents", type=int, default=None, help="agent count for scenario families")
-    parser.add_argument("--variant", default="P4", choices=["P1", "P2", "P3", "P4", "P5"])
+    parser.add_argument("--variant", default="P4", choices=planners.VARIANTS)
     parser.add_argument("--learner", type=int, default=2, help="index of the learning agent (default 2: agent 3)")
     parser.add_argument("--timesteps", type=int, default=1024, help="PPO environment steps (default 1024)")
     parser.add_argument("--seed", type=int, default=0)

@@ -29,7 +29,14 @@ from matplotlib.lines import Line2D
 from aam_vcg_env.rendering.scene import agent_color
 from planners.outcome import Outcome
 
-VARIANT_COLORS = {"P1": "tab:red", "P2": "tab:orange", "P3": "tab:green", "P4": "tab:blue", "P5": "tab:purple"}
+VARIANT_COLORS = {
+    "P1": "tab:red",
+    "P2": "tab:orange",
+    "P3": "tab:green",
+    "P4": "tab:blue",
+    "P5": "tab:purple",
+    "P6": "tab:brown",
+}
 
 
 def _new_figure(figsize: tuple[float, float], dpi: float = 100) -> Figure:
