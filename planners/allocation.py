@@ -196,6 +196,74 @@ def costs_of(problem: Problem, weights: Weights, trajectories: TrajectorySet) ->
     )
 
 
+def corridor_gap(problem: Problem) -> float:
+    """``2 r + delta / 2``: the nominal separation corridors need (``d_ij >= 2 r_c``; Stage 1 keeps ``2r + delta``)."""
+    return 2 * problem.radius + problem.separation_margin / 2
+
+
+def nominal_gap_failure(problem: Problem, nominal: TrajectorySet) -> str:
+    """Why corridors cannot be built around ``nominal`` (too close somewhere), or ""."""
+    gap, needed = pairwise_min_distance(nominal.positions), corridor_gap(problem)
+    if gap < needed:
+        return f"Stage-1 nominal separation {gap:.6g} m < {needed:.6g} m required to build corridors"
+    return ""
+
+
+def inter_sample_failure(problem: Problem, halfspaces: Halfspaces, nominal: TrajectorySet) -> str:
+    """Why the inter-sample rows of ``halfspaces`` do not contain ``nominal`` with margin, or ""."""
+    pair_gap, obstacle_slack = nominal_margins(halfspaces, nominal.states, problem.dynamics.dt)
+    if pair_gap < corridor_gap(problem) or obstacle_slack < 0:
+        return (
+            f"Stage-1 nominal inter-sample margins (pair gap {pair_gap:.6g} m, obstacle slack "
+            f"{obstacle_slack:.3g} m) too small to build inter-sample corridors"
+        )
+    return ""
+
+
+def solve_joint_qp(
+    problem: Problem,
+    weights: Weights,
+    halfspaces: Halfspaces,
+    nominal: TrajectorySet,
+    options: MechanismOptions,
+    cache: SolverCache,
+):
+    """P5's joint corridor QP over all agents and splits (IPOPT fallback), the solver from ``cache``."""
+
+    def solve(backend: str):
+        dims = (problem.n_agents, problem.horizon, len(problem.obstacles), problem.dynamics.dt, backend)
+        shape = JointShape(*dims, options.inter_sample_safety, options.qp_max_iter)
+        return cache.joint(shape).solve(
+            problem, weights, halfspaces, nominal, options.bounded_mixing, options.tie_break
+        )
+
+    return with_ipopt_fallback(options.qp_backend, solve)
+
+
+def final_resolve_failure(records: Sequence[SolveRecord]) -> str:
+    """Which agents' final re-solves failed (the first one's status), or ""."""
+    infeasible = [a for a, r in enumerate(records) if not r.success]
+    if not infeasible:
+        return ""
+    return f"final corridor re-solve failed for agent(s) {infeasible} ({records[infeasible[0]].return_status})"
+
+
+def merged(chosen: Allocation, runs: Sequence[Allocation], message: str) -> Allocation:
+    """``chosen`` with the calls, records, timings and candidate counts of all ``runs`` (it is one of them)."""
+    timings: dict[str, float] = {}
+    for run in runs:
+        for key, seconds in run.timings.items():
+            timings[key] = timings.get(key, 0.0) + seconds
+    return replace(
+        chosen,
+        message=message,
+        central_calls=sum(run.central_calls for run in runs),
+        records=tuple(record for run in runs for record in run.records),
+        timings=timings,
+        candidates=sum(run.candidates for run in runs),
+    )
+
+
 # -- the pipeline --------------------------------------------------------------------------------
 def allocate(
     problem: Problem,
@@ -228,21 +296,8 @@ def allocate(
     best = min(ok, key=lambda run: float(np.sum(run.reported_cost))) if ok else runs[0]  # min keeps the first tie
     if len(runs) == 1:
         return best
-    timings: dict[str, float] = {}
-    for run in runs:
-        for key, seconds in run.timings.items():
-            timings[key] = timings.get(key, 0.0) + seconds
-    message = best.message
-    if not ok:
-        message = f"all {len(runs)} candidate passing orders failed; the first: {best.message}"
-    return replace(
-        best,
-        message=message,
-        central_calls=sum(run.central_calls for run in runs),
-        records=tuple(record for run in runs for record in run.records),
-        timings=timings,
-        candidates=len(runs),
-    )
+    message = best.message if ok else f"all {len(runs)} candidate passing orders failed; the first: {best.message}"
+    return merged(best, runs, message)
 
 
 def allocate_from(
@@ -279,38 +334,21 @@ def allocate_from(
         return result(
             Status.STAGE1_FAILED, f"Stage 1 did not converge ({stage1.record.return_status})", nominal=nominal
         )
-    # corridors need d_ij >= 2 r_c at every step; Stage 1 keeps 2r + delta
-    gap = pairwise_min_distance(nominal.positions)
-    needed = 2 * problem.radius + problem.separation_margin / 2
-    if gap < needed:
-        msg = f"Stage-1 nominal separation {gap:.6g} m < {needed:.6g} m required to build corridors"
+    if msg := nominal_gap_failure(problem, nominal):
         return result(Status.STAGE1_FAILED, msg, nominal=nominal)
     if variant == "P2":
         costs = costs_of(problem, weights, nominal)
         return result(Status.OK, trajectories=nominal, reported_cost=costs, nominal=nominal)
 
     halfspaces = build_halfspaces(problem, nominal.positions, nominal.states if options.inter_sample_safety else None)
-    if options.inter_sample_safety:  # the inter-sample rows need the nominal's interval margins too
-        pair_gap, obstacle_slack = nominal_margins(halfspaces, nominal.states, problem.dynamics.dt)
-        if pair_gap < needed or obstacle_slack < 0:
-            msg = (
-                f"Stage-1 nominal inter-sample margins (pair gap {pair_gap:.6g} m, obstacle slack "
-                f"{obstacle_slack:.3g} m) too small to build inter-sample corridors"
-            )
-            return result(Status.STAGE1_FAILED, msg, nominal=nominal)
+    # the inter-sample rows need the nominal's interval margins too
+    if options.inter_sample_safety and (msg := inter_sample_failure(problem, halfspaces, nominal)):
+        return result(Status.STAGE1_FAILED, msg, nominal=nominal)
     started = time.perf_counter()
     if variant == "P3":
         mixing = even_mixing(halfspaces)
     elif variant == "P5":
-
-        def solve_joint(backend: str):
-            dims = (n, problem.horizon, len(problem.obstacles), problem.dynamics.dt, backend)
-            shape = JointShape(*dims, options.inter_sample_safety, options.qp_max_iter)
-            return cache.joint(shape).solve(
-                problem, weights, halfspaces, nominal, options.bounded_mixing, options.tie_break
-            )
-
-        joint = with_ipopt_fallback(options.qp_backend, solve_joint)
+        joint = solve_joint_qp(problem, weights, halfspaces, nominal, options, cache)
         records.append(joint.record)
         if not joint.record.success:
             msg = f"joint corridor QP failed ({joint.record.return_status})"
@@ -332,10 +370,7 @@ def allocate_from(
     )
     timings["final"] = time.perf_counter() - started
     records.extend(final_records)
-    infeasible = [a for a, r in enumerate(final_records) if not r.success]
-    if infeasible:
-        status_text = final_records[infeasible[0]].return_status
-        msg = f"final corridor re-solve failed for agent(s) {infeasible} ({status_text})"
+    if msg := final_resolve_failure(final_records):
         return result(Status.FINAL_INFEASIBLE, msg, nominal=nominal, halfspaces=halfspaces, mixing=mixing)
     parts = dict(nominal=nominal, halfspaces=halfspaces, mixing=mixing)
     return result(Status.OK, trajectories=final, reported_cost=reported, **parts)

@@ -41,21 +41,21 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from planners.allocation import (
-    Allocation,
     Weights,
     costs_of,
+    final_resolve_failure,
+    inter_sample_failure,
+    nominal_gap_failure,
     solve_in_corridors,
+    solve_joint_qp,
     solve_stage1,
-    with_ipopt_fallback,
 )
-from planners.halfspaces import Halfspaces, build_halfspaces, nominal_margins
+from planners.halfspaces import Halfspaces, build_halfspaces
 from planners.initial_guess import initial_guess
-from planners.joint_qp import JointShape
 from planners.options import MechanismOptions
 from planners.passing_orders import Order, candidate_orders, realized_order
 from planners.problem import Problem, reference_type
-from planners.results import SolveRecord, TrajectorySet
-from planners.safety import pairwise_min_distance
+from planners.results import Allocation, SolveRecord, TrajectorySet
 from planners.serialization import problem_to_dict
 from planners.solver_cache import SolverCache
 from planners.status import Status
@@ -110,7 +110,6 @@ def build_reference_range(problem: Problem, options: MechanismOptions, cache: So
     started = time.perf_counter()
     weights = [reference_type(a) for a in problem.agents]
     inter_sample = options.inter_sample_safety
-    needed = 2 * problem.radius + problem.separation_margin / 2  # as in planners.allocation
     candidates, records, dropped = [], [], []
     for order in candidate_orders(problem, options.stage1_orders):
         start = TrajectorySet(*initial_guess(problem, order))
@@ -122,15 +121,13 @@ def build_reference_range(problem: Problem, options: MechanismOptions, cache: So
         if not stage1.record.success:
             dropped.append(f"order {order}: reference Stage 1 failed ({stage1.record.return_status})")
             continue
-        if pairwise_min_distance(nominal.positions) < needed:
-            dropped.append(f"order {order}: reference separation below {needed:.6g} m")
+        if failure := nominal_gap_failure(problem, nominal):
+            dropped.append(f"order {order}: {failure}")
             continue
         halfspaces = build_halfspaces(problem, nominal.positions, nominal.states if inter_sample else None)
-        if inter_sample:
-            pair_gap, obstacle_slack = nominal_margins(halfspaces, nominal.states, problem.dynamics.dt)
-            if pair_gap < needed or obstacle_slack < 0:
-                dropped.append(f"order {order}: reference inter-sample margins too small")
-                continue
+        if inter_sample and (failure := inter_sample_failure(problem, halfspaces, nominal)):
+            dropped.append(f"order {order}: {failure}")
+            continue
         passed = realized_order(problem, nominal.positions)
         twin = next((k for k, (_, _, other) in enumerate(candidates) if other == passed), None)
         entry = (stage1.objective, ReferenceCandidate(order, nominal, halfspaces), passed)
@@ -168,15 +165,7 @@ def allocate_in_range(
     started = time.perf_counter()
     records, best, best_cost, failures = [], None, np.inf, []
     for candidate in reference.candidates:
-
-        def solve_joint(backend: str, candidate=candidate):
-            dims = (n, problem.horizon, len(problem.obstacles), problem.dynamics.dt, backend)
-            shape = JointShape(*dims, options.inter_sample_safety, options.qp_max_iter)
-            return cache.joint(shape).solve(
-                problem, weights, candidate.halfspaces, candidate.nominal, options.bounded_mixing, options.tie_break
-            )
-
-        joint = with_ipopt_fallback(options.qp_backend, solve_joint)
+        joint = solve_joint_qp(problem, weights, candidate.halfspaces, candidate.nominal, options, cache)
         records.append(joint.record)
         if not joint.record.success:
             failures.append(f"order {candidate.order}: joint QP {joint.record.return_status}")
@@ -208,11 +197,7 @@ def allocate_in_range(
         stage1_order=candidate.order,
         candidates=K,
     )
-    infeasible = [a for a, r in enumerate(final_records) if not r.success]
-    if infeasible:
-        message = (
-            f"final corridor re-solve failed for agent(s) {infeasible} ({final_records[infeasible[0]].return_status})"
-        )
+    if message := final_resolve_failure(final_records):
         return Allocation(Status.FINAL_INFEASIBLE, message, None, np.full(n, np.nan), **parts)
     message = "; ".join(failures)  # candidates whose joint QP failed (empty when none did)
     return Allocation(Status.OK, message, final, reported, **parts)

@@ -14,11 +14,10 @@ import atexit
 import multiprocessing
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import replace
 
 import numpy as np
 
-from planners.allocation import Weights, allocate
+from planners.allocation import Weights, allocate, merged
 from planners.options import MechanismOptions
 from planners.passing_orders import candidate_orders, induced_orders, retry_orders
 from planners.problem import Problem
@@ -64,13 +63,7 @@ def leave_one_out(
         return run
     again = allocate(reduced, loo_weights, variant, options, cache, orders=retry)
     message = f"{again.message}; after the induced orders failed ({run.message})" if not again.ok else again.message
-    return replace(
-        again,
-        message=message,
-        central_calls=run.central_calls + again.central_calls,
-        records=run.records + again.records,
-        candidates=run.candidates + again.candidates,
-    )
+    return merged(again, (run, again), message)
 
 
 _POOLS: dict[int, ProcessPoolExecutor] = {}
