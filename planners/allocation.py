@@ -9,6 +9,10 @@ variant. Variants differ only in how the split ``mu*`` is chosen:
   reconciliation ``mu*_ij = (mu_ij + 1 - mu_ji) / 2``.
 - ``P5``: one joint QP over all agents and one ``mu_ij`` per pair.
 Every variant but P2 then re-solves each agent's QP with ``mu*`` fixed: the allocation ``y*``.
+:func:`allocate` runs the pipeline from each candidate passing order and keeps the best.
+
+Over 350 lines: the stages, the checks they share with P6 (:mod:`planners.strategyproof`) and the
+pipeline that chains them are one unit; split, the pipeline would import each piece back.
 """
 
 from __future__ import annotations
