@@ -148,15 +148,20 @@ def allocate_in_range(
     reference: ReferenceRange,
     options: MechanismOptions,
     cache: SolverCache,
+    resolve: bool = True,
 ) -> Allocation:
     """``y*``: the lowest reported social cost over the range (one joint QP per candidate).
 
     ``problem``, ``weights`` and ``reference`` describe the same agents (for a pivot: the problem
-    and the range without agent ``i``). The central calls are counted per candidate joint QP plus
-    the final re-solve; the reference solves are scenario data and are not counted.
+    and the range without agent ``i``). With ``resolve`` the agents re-solve in the winning
+    corridors with ``mu*`` fixed: the joint QP is accurate to its tolerance on the *sum* of the
+    costs, the re-solve gives each agent's own cost to that tolerance (a low-weight agent beside a
+    x100 report needs it). A pivot needs only the sum and skips it (``resolve=False``). The
+    central calls are counted per candidate joint QP plus the re-solve; the reference solves are
+    scenario data and are not counted.
     """
     n, K = problem.n_agents, len(reference.candidates)
-    calls = K + 1
+    calls = K + 1 if resolve else K
     timings: dict[str, float] = {}
     if not K:
         message = "P6 has no reference candidate: " + "; ".join(reference.dropped)
@@ -170,9 +175,9 @@ def allocate_in_range(
         if not joint.record.success:
             failures.append(f"order {candidate.order}: joint QP {joint.record.return_status}")
             continue
-        cost = float(np.sum(costs_of(problem, weights, joint.trajectories)))
-        if cost < best_cost:  # strict: ties go to the earlier candidate
-            best, best_cost = (candidate, joint), cost
+        costs = costs_of(problem, weights, joint.trajectories)
+        if costs.sum() < best_cost:  # strict: ties go to the earlier candidate
+            best, best_cost = (candidate, joint, costs), float(costs.sum())
     timings["stage2"] = time.perf_counter() - started
     if best is None:
         message = "every P6 joint corridor QP failed (" + "; ".join(failures) + ")"
@@ -180,13 +185,15 @@ def allocate_in_range(
             Status.CORRIDOR_FAILED, message, None, np.full(n, np.nan), central_calls=calls,
             records=tuple(records), timings=timings, candidates=K,
         )  # fmt: skip
-    candidate, joint = best
-    started = time.perf_counter()
-    final, reported, final_records = solve_in_corridors(
-        "final", problem, weights, candidate.halfspaces, joint.mixing, candidate.nominal, options, cache
-    )
-    timings["final"] = time.perf_counter() - started
-    records.extend(final_records)
+    candidate, joint, reported = best
+    final, final_records = joint.trajectories, []
+    if resolve:
+        started = time.perf_counter()
+        final, reported, final_records = solve_in_corridors(
+            "final", problem, weights, candidate.halfspaces, joint.mixing, candidate.nominal, options, cache
+        )
+        timings["final"] = time.perf_counter() - started
+        records.extend(final_records)
     parts = dict(
         nominal=candidate.nominal,
         halfspaces=candidate.halfspaces,

@@ -51,9 +51,8 @@ def leave_one_out(
     cache = cache if cache is not None else default_cache()
     reduced = problem.without(agent)
     if variant == "P6":
-        return allocate_in_range(
-            reduced, loo_weights, reference_range(problem, options, cache).without(agent), options, cache
-        )
+        reduced_range = reference_range(problem, options, cache).without(agent)
+        return allocate_in_range(reduced, loo_weights, reduced_range, options, cache, resolve=False)
     if options.loo_guess == "allocation":
         return allocate(reduced, loo_weights, variant, options, cache, guess=allocation.trajectories.without(agent))
     orders = induced_orders(candidate_orders(problem, options.stage1_orders), agent)

@@ -15,7 +15,7 @@ from planners import scenarios
 from planners.allocation import CALLS_PER_PIPELINE
 
 #: central calls on the nominal N = 3 case, counted as the paper does
-EXPECTED_CALLS = {"P1": 5, "P2": 4, "P3": 8, "P4": 17, "P5": 12, "P6": 16}  # P6: (K + 1)(N + 1), K = 3 orders reached
+EXPECTED_CALLS = {"P1": 5, "P2": 4, "P3": 8, "P4": 17, "P5": 12, "P6": 13}  # P6: K (N + 1) + 1, K = 3 orders reached
 
 
 def independent_min_separation(states: np.ndarray) -> float:
@@ -68,9 +68,9 @@ def test_separation_and_clearance(nominal_run, nominal_problem, variant):
 def test_central_calls(nominal_run, variant):
     outcome = nominal_run(variant)
     n = 3
-    if variant == "P6":  # one joint QP per reference candidate and a final re-solve, per range evaluation
+    if variant == "P6":  # one joint QP per reference candidate per range evaluation, the allocation's re-solve
         K = outcome.allocation.candidates
-        assert outcome.central_calls == (K + 1) * (n + 1) == EXPECTED_CALLS[variant]
+        assert outcome.central_calls == K * (n + 1) + 1 == EXPECTED_CALLS[variant]
         return
     per_run = CALLS_PER_PIPELINE[variant]
     loo = 0 if variant == "P1" else n * per_run(n - 1)
