@@ -92,10 +92,14 @@ def _bench(args: argparse.Namespace) -> int:
         raise planners.ValidationError("agents", f"need at least 2 agents per row, got {agents}")
     if args.repeats < 1:
         raise planners.ValidationError("repeats", f"must be >= 1, got {args.repeats}")
+    variants = [v for v in args.variants.split(",") if v]
+    if not variants or any(v not in planners.VARIANTS for v in variants):
+        expected = f"expected a comma list of {planners.VARIANTS}"
+        raise planners.ValidationError("variants", f"{expected}, got {args.variants!r}")
     options = {"stage1_solver": args.stage1_solver, "workers": args.workers}
     report = run_benchmark(
         agents, args.repeats, baseline=not args.no_baseline, options=options,
-        progress=lambda text: print(f"bench: {text}", file=sys.stderr, flush=True),
+        progress=lambda text: print(f"bench: {text}", file=sys.stderr, flush=True), variants=variants,
     )  # fmt: skip
     print(bench_table(report))
     if args.json:
@@ -119,7 +123,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--plots", default=None, help="write the figures into this folder")
     run.set_defaults(handler=_run)
 
-    bench = sub.add_parser("bench", help="time the P4 mechanism per agent count next to a straightforward baseline")
+    bench = sub.add_parser("bench", help="time the mechanism per agent count next to a straightforward baseline")
+    bench.add_argument("--variants", default="P4", help="variants timed, e.g. P4,P6 (default P4)")
     bench.add_argument("--agents", default="3,5", help="agent counts, e.g. 2,3,4,5,6,7,8,9,10 (default 3,5)")
     bench.add_argument("--repeats", type=int, default=3, help="timed runs per agent count (median)")
     bench.add_argument("--stage1-solver", default="scp", choices=STAGE1_SOLVERS, help="Stage-1 solver timed")

@@ -62,11 +62,16 @@ def _render(table: Table, width: int = 110) -> str:
     return buffer.getvalue().rstrip()
 
 
+def _ratio(value: float | None) -> str:
+    return "-" if value is None or value != value else f"{value:.2f}x"
+
+
 def bench_table(report: dict) -> str:
     """The ``aam-vcg bench`` rows beside the paper's Table I (seconds)."""
-    table = Table(title=f"P4 mechanism with transfers - {report['date']}", title_justify="left")
+    variants = ", ".join(report.get("variants", ["P4"]))
+    table = Table(title=f"{variants} mechanism with transfers - {report['date']}", title_justify="left")
     columns = (
-        "N", "mechanism", "stage 1", "stage 2", "final", "pivot", "execution", "agent QP",
+        "N", "variant", "mechanism", "x P4", "stage 1", "stage 2", "final", "pivot", "execution", "agent QP",
         "baseline stage 1", "speedup", "J gap", "calls", "paper central", "paper agent",
     )  # fmt: skip
     for col in columns:
@@ -74,14 +79,16 @@ def bench_table(report: dict) -> str:
     for row in report["rows"]:
         table.add_row(
             str(row["n_agents"]),
+            row.get("variant", "P4"),
             f"{row['mechanism_s']:.3f}",
+            _ratio(row.get("p4_ratio")),
             f"{row['stage1_s']:.3f}",
             f"{row['stage2_s']:.3f}",
             f"{row['final_s']:.3f}",
             f"{row['pivot_s']:.3f}",
             f"{row['execution_s']:.3f}",
             f"{row['agent_qp_s'] * 1e3:.1f} ms",
-            f"{row['baseline_stage1_s']:.2f}",
+            "-" if row["baseline_stage1_s"] != row["baseline_stage1_s"] else f"{row['baseline_stage1_s']:.2f}",
             f"{row['baseline_ratio']:.0f}x" if row["baseline_ratio"] == row["baseline_ratio"] else "-",
             f"{row['stage1_objective_gap']:+.1e}"
             if row["stage1_objective_gap"] == row["stage1_objective_gap"]

@@ -1,12 +1,14 @@
-"""Timing harness of ``aam-vcg bench``: the full P4 mechanism per agent count, stage by stage,
-next to a straightforward Stage-1 baseline (CasADi ``Opti`` rebuilt per call, cold start).
+"""Timing harness of ``aam-vcg bench``: the full mechanism (P4 by default) per agent count, stage
+by stage, next to a straightforward Stage-1 baseline (CasADi ``Opti`` rebuilt per call, cold start).
 
 For each ``N`` the scenario is ``paper-nominal`` (N = 3) or ``paper-scaling(N)``, agent N
-misreports x100 as in the paper's nominal case, and:
+misreports x100 as in the paper's nominal case, and for each variant asked for:
 
-- ``mechanism_s``: ``planners.run`` under P4 with transfers (all ``N^2 + 2N + 2`` central calls
-  and the execution), median over ``repeats`` runs with built solvers (the one-off build time
-  is ``build_s``);
+- ``mechanism_s``: ``planners.run`` of the variant with transfers (for P4 all ``N^2 + 2N + 2``
+  central calls and the execution), median over ``repeats`` runs with built solvers (the one-off
+  build time is ``build_s``; for P6 it includes building the reference range, so ``mechanism_s``
+  is P6's time per step after the first step of a scenario); ``p4_ratio``: ``mechanism_s`` over
+  the P4 row's of the same ``N`` when P4 is benched too;
 - ``stage1_s`` / ``stage2_s`` / ``final_s`` / ``pivot_s`` / ``execution_s``: medians of the
   per-stage wall times of those runs;
 - ``agent_qp_s``: median of one agent-level execution QP;
@@ -16,7 +18,8 @@ misreports x100 as in the paper's nominal case, and:
   ``peak_rss_mb``: the peak resident memory of the process (and of its worker processes) after
   the timed runs, before the baseline;
 - ``baseline_stage1_s``: the Opti baseline of the same Stage 1 (``planners.stage1_opti``), and
-  ``stage1_objective_gap``: ``(J_fast - J_baseline) / |J_baseline|`` (negative: fast is better).
+  ``stage1_objective_gap``: ``(J_fast - J_baseline) / |J_baseline|`` (negative: fast is better);
+  not for P6, which runs no Stage 1 on the reports.
 """
 
 from __future__ import annotations
@@ -46,6 +49,7 @@ PAPER_TABLE_I = {3: (147.08, 2.26), 4: (347.4, 2.30), 5: (924.0, 2.34)}
 
 @dataclass(frozen=True)
 class BenchRow:
+    variant: str
     n_agents: int
     mechanism_s: float
     stage1_s: float
@@ -100,13 +104,15 @@ def stage1_counts(records) -> tuple[float, int, int]:
     return _median([r.iterations for r in stage1]), fallbacks, elastic
 
 
-def bench_agents(n_agents: int, repeats: int = 3, baseline: bool = True, options: dict | None = None) -> BenchRow:
-    """Time the P4 mechanism for ``n_agents`` (see the module docstring)."""
+def bench_agents(
+    n_agents: int, repeats: int = 3, baseline: bool = True, options: dict | None = None, variant: str = "P4"
+) -> BenchRow:
+    """Time ``variant``'s mechanism for ``n_agents`` (see the module docstring)."""
     options = dict(options or {})
     problem, lam = bench_problem(n_agents), bench_multipliers(n_agents)
     cache = planners.SolverCache()
-    first = planners.run(problem, lam, "P4", cache=cache, **options)  # builds every solver
-    outcomes = [planners.run(problem, lam, "P4", cache=cache, **options) for _ in range(repeats)]
+    first = planners.run(problem, lam, variant, cache=cache, **options)  # builds every solver (and P6's range)
+    outcomes = [planners.run(problem, lam, variant, cache=cache, **options) for _ in range(repeats)]
     timings = {key: _median([o.timings.get(key, np.nan) for o in outcomes]) for key in outcomes[0].timings}
     qp_seconds = [r.seconds for o in outcomes for r in o.solver_records if r.stage == "execution"]
     iterations, ipopt_fallbacks, elastic_qps = stage1_counts([r for o in outcomes for r in o.solver_records])
@@ -118,13 +124,14 @@ def bench_agents(n_agents: int, repeats: int = 3, baseline: bool = True, options
     stage1_solver = options.get("stage1_solver", planners.MechanismOptions().stage1_solver)
     stage1 = solve_stage1(problem, weights, cache, solver=stage1_solver)
     baseline_s, gap = float("nan"), float("nan")
-    if baseline:
+    if baseline and variant != "P6":
         reference = solve_stage1_opti(problem, weights)
         baseline_s = reference.record.seconds
         if reference.record.success:
             gap = (stage1.objective - reference.objective) / abs(reference.objective)
     paper = PAPER_TABLE_I.get(n_agents, (None, None))
     return BenchRow(
+        variant=variant,
         n_agents=n_agents,
         mechanism_s=timings["total_s"],
         stage1_s=timings.get("stage1_s", np.nan),
@@ -164,15 +171,23 @@ def run_benchmark(
     baseline: bool = True,
     options: dict | None = None,
     progress: Callable[[str], None] | None = None,
+    variants: Sequence[str] = ("P4",),
 ) -> dict:
-    """The benchmark report: ``{"rows": [...], "machine", "date", "repetitions", "options"}``."""
+    """The benchmark report: ``{"rows": [...], "machine", "date", "repetitions", "options", "variants"}``,
+    one row per agent count and variant."""
     rows = []
     for n in agents:
-        if progress is not None:
-            progress(f"N = {n}")
-        rows.append(bench_agents(n, repeats, baseline, options))
+        for variant in variants:
+            if progress is not None:
+                progress(f"N = {n}, {variant}")
+            rows.append(bench_agents(n, repeats, baseline, options, variant))
+    p4 = {r.n_agents: r.mechanism_s for r in rows if r.variant == "P4"}
     return {
-        "rows": [dict(asdict(r), baseline_ratio=r.baseline_ratio) for r in rows],
+        "rows": [
+            dict(asdict(r), baseline_ratio=r.baseline_ratio, p4_ratio=r.mechanism_s / p4.get(r.n_agents, np.nan))
+            for r in rows
+        ],
+        "variants": list(variants),
         "machine": machine_info(),
         "date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
         "repetitions": repeats,

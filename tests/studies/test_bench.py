@@ -76,7 +76,23 @@ def test_report_json_nulls_non_finite_numbers():
     }
 
 
-@pytest.mark.parametrize(("argv", "field"), [(["--agents", "1"], "agents"), (["--repeats", "0"], "repeats")])
+def test_p6_rows_sit_beside_p4_with_the_ratio():
+    """``--variants P4,P6``: one row per variant, P6's time per step over P4's of the same N; no
+    Stage-1 baseline for P6 (it runs no Stage 1 on the reports)."""
+    report = run_benchmark([2], repeats=1, baseline=True, variants=("P4", "P6"))
+    p4, p6 = report["rows"]
+    assert (p4["variant"], p6["variant"]) == ("P4", "P6") and report["variants"] == ["P4", "P6"]
+    assert p4["p4_ratio"] == 1.0
+    assert p6["p4_ratio"] == pytest.approx(p6["mechanism_s"] / p4["mechanism_s"])
+    assert p6["status"] == "ok" and math.isnan(p6["baseline_stage1_s"]) and math.isfinite(p4["baseline_stage1_s"])
+    assert p6["build_s"] > 0  # the first step builds the reference range
+    assert p6["central_calls"] < p4["central_calls"]
+
+
+@pytest.mark.parametrize(
+    ("argv", "field"),
+    [(["--agents", "1"], "agents"), (["--repeats", "0"], "repeats"), (["--variants", "P4,P9"], "variants")],
+)
 def test_cli_bench_rejects_bad_sizes(argv, field, capsys):
     assert cli.main(["bench", *argv]) == 2
     assert field in capsys.readouterr().err
