@@ -50,6 +50,12 @@ class PiqpQP:
         self._key: tuple | None = None
         self.setups = 0
 
+    def reset(self) -> None:
+        """Forget the setup: the next solve sets up afresh. PIQP's ``update()`` keeps state from the
+        previous solve (the same data updated in place can end at a different point of a flat
+        optimum), so a caller whose result must not depend on earlier calls resets first."""
+        self._solver, self._key = None, None
+
     def _new_solver(self) -> piqp.SparseSolver:
         solver = piqp.SparseSolver()
         s = solver.settings

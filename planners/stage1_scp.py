@@ -217,6 +217,8 @@ class CentralSCP:
         ``feasibility_tol``), or the guess when none was, and the status says which, so that a
         fallback started from it stays in the same basin."""
         settings, layout = self.settings, self.layout
+        for solver in (self._coarse_qp, self._fine_qp, self._elastic_qp, self._trial_qp):
+            solver.reset()  # a solve never depends on the solves before it (a shared SolverCache)
         lbz, ubz = trajectory_bounds(layout, problem.agents, problem.dynamics)
         z0 = np.clip(layout.pack(guess.states, guess.controls), lbz, ubz)
         scale = 1.0 / max(total_cost(problem, weights, guess), 1.0)  # the cost of order one at the start
