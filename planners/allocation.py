@@ -82,9 +82,9 @@ def solve_stage1(
     return cache.central(shape).solve(problem, weights, start)
 
 
-def _corridor_qp(problem: Problem, cache: SolverCache, backend: str, options: MechanismOptions):
+def _corridor_qp(problem: Problem, cache: SolverCache, backend: str, options: MechanismOptions, fixed: bool):
     dims = (problem.horizon, problem.n_agents - 1, len(problem.obstacles), problem.dynamics.dt, backend)
-    return cache.corridor(CorridorShape(*dims, options.inter_sample_safety, options.qp_max_iter))
+    return cache.corridor(CorridorShape(*dims, options.inter_sample_safety, options.qp_max_iter, fixed))
 
 
 def with_ipopt_fallback(backend: str, solve):
@@ -125,7 +125,7 @@ def claim_mixing(
         others = [b for b in range(n) if b != a]
         plan = with_ipopt_fallback(
             options.qp_backend,
-            lambda backend, a=a, others=others: _corridor_qp(problem, cache, backend, options).solve(
+            lambda backend, a=a, others=others: _corridor_qp(problem, cache, backend, options, False).solve(
                 "stage2",
                 problem.agents[a],
                 problem.dynamics,
@@ -173,7 +173,7 @@ def solve_in_corridors(
         split = mixing[a, others]
         plan = with_ipopt_fallback(
             options.qp_backend,
-            lambda backend, a=a, split=split: _corridor_qp(problem, cache, backend, options).solve(
+            lambda backend, a=a, split=split: _corridor_qp(problem, cache, backend, options, True).solve(
                 stage,
                 problem.agents[a],
                 problem.dynamics,

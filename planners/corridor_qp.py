@@ -19,9 +19,12 @@ curve of each interval stays on agent ``a``'s side of a split plane that moves w
 pair, so the corridors are disjoint in continuous time.
 
 ``c`` scales the cost to order one; ``w`` is the Stage-2 tie-break (claim the least space that
-attains the optimum). In the final re-solve and the execution ``mu`` is fixed by ``mu_lo = mu_hi``
-and ``w = 0``. One solver per shape ``(T, n_others, n_obstacles, dt, backend)``; all data are
-parameters or bounds. Backends: PIQP (sparse interior point, the default) or IPOPT (the
+attains the optimum). In the final re-solve and the execution ``mu`` is fixed
+(``CorridorShape.fixed_mixing``): it is then a parameter, not a variable held by equal bounds,
+so the rows read ``n_ab,k' p_k <= s_ab,k - r_c + d_ab,k mu_ab,k`` (PIQP's interior point stalled
+to its iteration limit on variables with ``mu_lo = mu_hi``, e.g. an execution QP of P6 beside a
+x100 report). One solver per shape ``(T, n_others, n_obstacles, dt, backend, ...)``; all data
+are parameters or bounds. Backends: PIQP (sparse interior point, the default) or IPOPT (the
 straightforward reference, several times slower; timings in docs/performance.md).
 """
 
@@ -89,6 +92,7 @@ class CorridorShape:
     backend: str = "piqp"
     inter_sample: bool = False
     max_iter: int = 1000
+    fixed_mixing: bool = False  # mu a parameter (final re-solve, execution), not a variable
 
 
 @dataclass(frozen=True, eq=False)
@@ -137,9 +141,16 @@ class CorridorQP:
             raise ValueError(f"qp_backend: expected one of {QP_BACKENDS}, got {shape.backend!r}")
         self.shape = shape
         T, n_b, n_o = shape.horizon, shape.n_others, shape.n_obstacles
-        self.layout = TrajectoryLayout(1, T, extra_per_step=n_b)
+        fixed = shape.fixed_mixing
+        self.layout = TrajectoryLayout(1, T, extra_per_step=0 if fixed else n_b)
         z = ca.SX.sym("z", self.layout.size)
-        s_idx, u_idx, mu_idx = self.layout.state_index[0], self.layout.control_index[0], self.layout.extra_index
+        s_idx, u_idx = self.layout.state_index[0], self.layout.control_index[0]
+        mu_fixed = ca.SX.sym("mixing", n_b * (T + 1) if fixed else 0)  # [other b][step k]
+
+        def mu_of(k: int, b: int) -> ca.SX:
+            """``mu_ab,k``: the parameter when fixed, else the decision variable."""
+            return mu_fixed[b * (T + 1) + k] if fixed else z[int(self.layout.extra_index[k, b])]
+
         goal, Q, Qf, R = weight_parameters("agent")
         normal = ca.SX.sym("normal", 2, n_b * (T + 1))
         offset = ca.SX.sym("offset", n_b * (T + 1))
@@ -168,10 +179,13 @@ class CorridorQP:
             i_gap,
             ca.vec(i_obs_normal),
             i_obs_offset,
+            mu_fixed,
         )
         cost = trajectory_cost_expr(z, s_idx, u_idx, goal, Q, Qf, R)
-        mu_all = select(z, mu_idx)
-        objective = cost_scale * cost + tie_break * ca.sum1(mu_all) if n_b else cost_scale * cost
+        if n_b and not fixed:
+            objective = cost_scale * cost + tie_break * ca.sum1(select(z, self.layout.extra_index))
+        else:
+            objective = cost_scale * cost
 
         g = [dynamics_rows(z, s_idx, u_idx, Dynamics(dt=shape.dt))]
         pair_rows, obstacle_rows = [], []
@@ -179,7 +193,7 @@ class CorridorQP:
             p_k = select(z, s_idx[k, :2])
             for b in range(n_b):
                 col = b * (T + 1) + k  # parameters are ordered [other b][step k]
-                pair_rows.append(ca.dot(normal[:, col], p_k) - gap[col] * z[int(mu_idx[k, b])] - offset[col])
+                pair_rows.append(ca.dot(normal[:, col], p_k) - gap[col] * mu_of(k, b) - offset[col])
             for o in range(n_o):
                 col = o * (T + 1) + k
                 obstacle_rows.append(ca.dot(obs_normal[:, col], p_k) - obs_offset[col])
@@ -187,7 +201,7 @@ class CorridorQP:
             points = bezier_points(z, s_idx, k, shape.dt)
             for b in range(n_b):
                 col = b * T + k
-                mu = z[int(mu_idx[k, b])]
+                mu = mu_of(k, b)
                 for m, point in enumerate(points):
                     row = ca.dot(i_normal[:, col], point) - i_gap[3 * col + m] * mu - i_offset[3 * col + m]
                     pair_rows.append(row)
@@ -219,14 +233,20 @@ class CorridorQP:
         guess_controls: np.ndarray,
         tie_break: float = 0.0,
     ) -> AgentPlan:
-        """Solve for one agent. ``mixing_low/high``: ``(n_others, T+1)`` bounds on ``mu_a.``."""
-        T = self.shape.horizon
+        """Solve for one agent. ``mixing_low/high``: ``(n_others, T+1)`` bounds on ``mu_a.`` (equal,
+        the fixed split, for a ``fixed_mixing`` shape)."""
+        T, fixed = self.shape.horizon, self.shape.fixed_mixing
         lbz, ubz = trajectory_bounds(self.layout, [agent], dynamics)
-        mu_idx = self.layout.extra_index
-        lbz[mu_idx] = mixing_low.T
-        ubz[mu_idx] = mixing_high.T
-        mu_guess = 0.5 * (mixing_low + mixing_high)
-        z0 = np.clip(self.layout.pack(guess_states[None], guess_controls[None], mu_guess.T), lbz, ubz)
+        if fixed:
+            if not np.array_equal(mixing_low, mixing_high):
+                raise ValueError("a fixed-mixing corridor QP needs mixing_low == mixing_high")
+            mu_guess = None
+        else:
+            mu_idx = self.layout.extra_index
+            lbz[mu_idx] = mixing_low.T
+            ubz[mu_idx] = mixing_high.T
+            mu_guess = 0.5 * (mixing_low + mixing_high).T
+        z0 = np.clip(self.layout.pack(guess_states[None], guess_controls[None], mu_guess), lbz, ubz)
         nominal_cost = trajectory_cost(guess_states, guess_controls, agent.goal, *weights)
         n_mu = max(mixing_low.size, 1)
         params = np.concatenate(
@@ -239,6 +259,7 @@ class CorridorQP:
                 rows.obstacle_offset.ravel(),
                 [tie_break / n_mu, 1.0 / max(nominal_cost, 1.0)],
                 *self._interval_parameters(rows),
+                mixing_low.ravel() if fixed else [],
             ]
         )
         started = time.perf_counter()
@@ -247,7 +268,7 @@ class CorridorQP:
         stats = self._solver.stats()
         z = np.asarray(sol["x"]).ravel()
         states, controls = self.layout.split(z)
-        mixing = self.layout.extras(z).T.reshape(self.shape.n_others, T + 1)
+        mixing = mixing_low.copy() if fixed else self.layout.extras(z).T.reshape(self.shape.n_others, T + 1)
         status = str(stats.get("return_status", "unknown"))
         success = bool(stats.get("success", False)) and bool(np.all(np.isfinite(z)))
         record = SolveRecord(stage, success, status, int(stats.get("iter_count", stats.get("iter", -1)) or -1), seconds)

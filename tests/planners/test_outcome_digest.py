@@ -35,14 +35,15 @@ KEYS = (
 #: on purpose by issue 11's Stage 1 (screened SCP through PIQP's own API, extrapolated directions, the KKT
 #: stopping rule: the nominal Stage 1 ends 1.1e-7 from the old fixed point, the transfers within 6.5e-6
 #: of the reported social cost, docs/performance.md), P5 and P6 also by the joint QP's regularization
-#: floor (1e-8) and P6's landing; P6 again by its pivots' skipped re-solve (2026-12-16)
+#: floor (1e-8) and P6's landing; P6 again by its pivots' skipped re-solve (2026-12-16); P1 and P3-P6 by the
+#: final re-solve and execution taking the fixed split as a parameter (not a variable held by equal bounds)
 NOMINAL_DIGESTS = {
-    "P1": "3b7aeebb82e8b81a415397cc3b52493ba2136d9575781662f0113d0e2f90e4d6",
+    "P1": "0f3637dbb74257c5b55d895ee9325361f43bd272fbee97f7984e2036454ac0c9",
     "P2": "efd641700ea42bd1f774088a85a2972bc140accff092ea0761e5f40bab89926f",
-    "P3": "cd8b23a390d78e63128c08a0f54eea48591adfcb6669cb9ddc50429f50748781",
-    "P4": "a0546c27af7d97db22b8b2f27d5d87844eff89937aed50f4cd50f26e3f56c89c",
-    "P5": "718fa066233c9c5b3de9ee30c1df1102f85e001a526652064b9f261aa86e2355",
-    "P6": "3f0fd39ed05688b8039c774ec70216cbc92cda74dcd606761bacd554126022da",
+    "P3": "597ce34742ea8478d04cde43d721707bc0a627e070d871453965baabb2cdf59b",
+    "P4": "fc98ba4b2e0a7c4df86b063ac706e1870a7adac5f01f12f39a6cb48a8d466752",
+    "P5": "1b8d522e659cdc27c94b2c22556a50ee5e075cac543650079bb26017db6bc9de",
+    "P6": "9f4b98e852f2c837037c0d9afc13ed422b4c5475a61bda0d4585cabf69f64c3c",
 }
 
 
