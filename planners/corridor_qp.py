@@ -69,7 +69,9 @@ _QPSOL_OPTIONS = {
     "piqp": {
         "error_on_fail": False,
         "print_time": False,
-        "piqp": {"verbose": False, "eps_abs": 1e-8, "eps_rel": 1e-9, "max_iter": 1000},
+        # 20 Ruiz preconditioner iterations instead of PIQP's 10: with a x100 report a joint QP
+        # otherwise took 10x longer (0.8 s instead of 0.09 s on paper-nominal); 30 and 50 end the same
+        "piqp": {"verbose": False, "eps_abs": 1e-8, "eps_rel": 1e-9, "max_iter": 1000, "preconditioner_iter": 20},
     },
 }
 

@@ -36,14 +36,15 @@ KEYS = (
 #: stopping rule: the nominal Stage 1 ends 1.1e-7 from the old fixed point, the transfers within 6.5e-6
 #: of the reported social cost, docs/performance.md), P5 and P6 also by the joint QP's regularization
 #: floor (1e-8) and P6's landing; P6 again by its pivots' skipped re-solve (2026-12-16); P1 and P3-P6 by the
-#: final re-solve and execution taking the fixed split as a parameter (not a variable held by equal bounds)
+#: final re-solve and execution taking the fixed split as a parameter (not a variable held by equal bounds),
+#: and again (not P2, P3) by 20 preconditioner iterations in the corridor and joint QPs
 NOMINAL_DIGESTS = {
-    "P1": "0f3637dbb74257c5b55d895ee9325361f43bd272fbee97f7984e2036454ac0c9",
+    "P1": "62164a75f6526cb4dd4594472da2d4c4fa9b3874f73c8563ed79d6812e7ddfaf",
     "P2": "efd641700ea42bd1f774088a85a2972bc140accff092ea0761e5f40bab89926f",
     "P3": "597ce34742ea8478d04cde43d721707bc0a627e070d871453965baabb2cdf59b",
-    "P4": "fc98ba4b2e0a7c4df86b063ac706e1870a7adac5f01f12f39a6cb48a8d466752",
-    "P5": "1b8d522e659cdc27c94b2c22556a50ee5e075cac543650079bb26017db6bc9de",
-    "P6": "9f4b98e852f2c837037c0d9afc13ed422b4c5475a61bda0d4585cabf69f64c3c",
+    "P4": "ac7311260e218a5672153cd8150303b44ae26dc1bf8c756743ca5c17e6f09e44",
+    "P5": "506ca3ecb608c2dc15338be035eda514aeb786b9719ffae8666d5f2529625c07",
+    "P6": "69f5a27b6a80dfa866b952164c7ac3ad2695595d3b5586ac43af4cd6f3dde7a8",
 }
 
 
