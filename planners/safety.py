@@ -111,13 +111,24 @@ def hull_closest_point(ctrl: np.ndarray) -> np.ndarray:
 def separating_direction(ctrl: np.ndarray) -> np.ndarray:
     """Unit ``n`` maximizing ``min_m n'Q^m`` for the control points ``ctrl (..., 3, 2)`` of relative
     curves: the direction of the hull's point closest to the origin (the curve's midpoint direction
-    where the origin is inside the hull, i.e. where no direction separates)."""
-    closest = hull_closest_point(ctrl)
-    length = np.linalg.norm(closest, axis=-1, keepdims=True)
+    where the origin is inside the hull, i.e. where no direction separates).
+
+    Of the three edges' closest points it takes the direction with the largest ``min_m n'Q^m``
+    (the closest point's, by the separating-hyperplane theorem), not the smallest norm: two
+    points whose norms tie in floating point can differ in direction (e.g. a vertex ``(1e-8, 1)``
+    and an edge point ``(0, 1)``), and only the objective tells them apart."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        q0, q1, q2 = ctrl[..., 0, :], ctrl[..., 1, :], ctrl[..., 2, :]
+        edges = np.stack([_segment_closest(q0, q1), _segment_closest(q1, q2), _segment_closest(q2, q0)], axis=-2)
+        lengths = np.linalg.norm(edges, axis=-1, keepdims=True)
+        units = edges / np.where(lengths > 0, lengths, 1.0)
+        scores = np.einsum("...md,...ed->...em", ctrl, units).min(axis=-1)  # min_m n_e'Q^m per edge e
+        best = np.take_along_axis(units, np.argmax(scores, axis=-1)[..., None, None], axis=-2)[..., 0, :]
+    separates = np.linalg.norm(hull_closest_point(ctrl), axis=-1, keepdims=True) > 0
     mid = (ctrl[..., 0, :] + 2 * ctrl[..., 1, :] + ctrl[..., 2, :]) / 4
     mid_length = np.linalg.norm(mid, axis=-1, keepdims=True)
     fallback = mid / np.where(mid_length > 0, mid_length, 1.0)
-    return np.where(length > 0, closest / np.where(length > 0, length, 1.0), fallback)
+    return np.where(separates, best, fallback)
 
 
 def hull_distance(ctrl: np.ndarray) -> np.ndarray:

@@ -21,7 +21,7 @@ import json
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 import planners
@@ -97,6 +97,7 @@ def test_exact_minimum_against_dense_sampling(values):
 
 @settings(max_examples=200, deadline=None)
 @given(st.lists(coordinate, min_size=6, max_size=6))
+@example([1e-8, 1.0, 0.0, 2.0, -1.0, 1.0])  # a vertex and an edge point whose norms tie in floating point
 def test_separating_direction_is_the_best_single_direction(values):
     """Where the hull misses the origin, ``n = separating_direction(Q)`` attains
     ``min_m n'Q^m = hull_distance(Q)`` and no other unit direction (360 sampled) does better."""
