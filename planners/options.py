@@ -71,16 +71,22 @@ class MechanismOptions:
             builds its own solvers once and keeps them; the numbers are identical. The workers are
             spawned (a script that asks for them needs the usual ``if __name__ == "__main__":``
             guard) and shut down at exit or by :func:`planners.transfers.shutdown_pools`.
-        inter_sample_safety: enforce safety *between* the samples too (docs/reliability.md).
-            Stage 1 keeps the nominal continuous-time curves ``2r + delta`` apart (and
-            ``r + delta`` from the obstacles) with one separating direction per interval, and
-            every corridor QP (Stage 2, P5's joint QP, the final re-solve and the execution)
-            keeps the three Bezier control points of each interval inside a halfspace split of
-            that interval, so the executed trajectories are separated in continuous time, not
-            only at the samples.
+        inter_sample_safety: enforce safety *between* the samples too (default ``True``;
+            docs/reliability.md). Stage 1 keeps the nominal continuous-time curves ``2r + delta``
+            apart (and ``r + delta`` from the obstacles) with one separating direction per
+            interval, and every corridor QP (Stage 2, P5's joint QP, the final re-solve and the
+            execution) keeps the three Bezier control points of each interval inside a halfspace
+            split of that interval, so the executed trajectories are separated in continuous time,
+            not only at the samples. ``False`` is the paper's sampled-only semantics (separation
+            and clearance at the samples, as DESIGN section 3 states the safety constraints), kept
+            for reproducing the paper: its plans can dip below ``2r`` and ``r`` between samples
+            (0.594 m and 0.279 m on ``paper-nominal``). The default was ``False`` until issue 13
+            ("safety by default means safety between the samples too"); DESIGN section 6 asks for
+            this default (the check over the whole executed path, the sampled-only one an option).
         continuous_safety: whether the continuous-time margins are part of the safety verdict
-            (``safe``, status ``unsafe``); ``None`` (default) follows ``inter_sample_safety``. They
-            are always measured and reported (``min_separation_continuous``).
+            (``safe``, status ``unsafe``); ``None`` (default) follows ``inter_sample_safety``, so by
+            default an ``ok`` outcome is certified over the whole executed path. The margins are
+            always measured and reported (``min_separation_continuous``).
         stage1_max_iter: IPOPT's iteration limit in Stage 1 (the NLP, and the fallback of SCP).
             Hitting it is the status ``stage1_failed`` (``Maximum_Iterations_Exceeded``).
         qp_max_iter: iteration limit of every corridor / joint QP (PIQP, and IPOPT's fallback).
@@ -99,7 +105,7 @@ class MechanismOptions:
     tie_break: float = 1e-6
     stage1_solver: Stage1Solver = "scp"
     workers: int = 1
-    inter_sample_safety: bool = False
+    inter_sample_safety: bool = True
     continuous_safety: bool | None = None
     stage1_max_iter: int = 3000
     qp_max_iter: int = 1000

@@ -27,8 +27,9 @@ again quadratic Bezier curves (control points subtract). For every pair and inte
 ``*_certified`` the hull bounds (``certified <= continuous <= sampled`` always holds). The
 continuous-time margins are always reported; they enter the verdict ``safe`` only with
 ``continuous=True`` (:func:`planners.run` passes ``MechanismOptions.continuous_safety``, which
-defaults to ``inter_sample_safety``: the corridor QPs then enforce inter-sample safety and the
-check holds them to it).
+defaults to ``inter_sample_safety``, itself ``True`` by default: the corridor QPs then enforce
+inter-sample safety and the check holds them to it; ``inter_sample_safety=False`` is the paper's
+sampled-only semantics).
 """
 
 from __future__ import annotations
