@@ -1,9 +1,11 @@
 """The mechanism flags of the ``aam-vcg`` commands, generated from :class:`planners.MechanismOptions`.
 
 Every choice field (a ``Literal``) becomes ``--field-name`` with its values as the choices, and
-``bounded_mixing`` becomes ``--unbounded-mixing``, and a field with a text form (:data:`PARSED`)
-becomes ``--field-name TEXT``; a flag not given leaves the planner's default, so a new choice field
-appears on the command line without an edit here.
+``bounded_mixing`` becomes ``--unbounded-mixing``, a field with a text form (:data:`PARSED`)
+becomes ``--field-name TEXT``, and a yes/no field of :data:`SWITCHES` becomes the pair
+``--field-name`` / ``--no-field-name`` (``inter_sample_safety``: ``--no-inter-sample-safety``, also
+spelled ``--sampled-safety``, asks for the paper's sampled-only safety); a flag not given leaves
+the planner's default, so a new choice field appears on the command line without an edit here.
 """
 
 from __future__ import annotations
@@ -38,14 +40,38 @@ PARSED: dict[str, tuple[Callable[[str], Any], str]] = {
 }
 
 
+#: yes/no option fields: ``field -> (help, aliases of --no-field-name)``
+SWITCHES: dict[str, tuple[str, tuple[str, ...]]] = {
+    "inter_sample_safety": (
+        "plan and check safety between the samples too; --no-inter-sample-safety (or --sampled-safety) "
+        "is the paper's sampled-only safety",
+        ("--sampled-safety",),
+    ),
+}
+
+
 def add_mechanism_flags(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
-    """Add one ``--name`` per choice field and per :data:`PARSED` field of the options, and ``--unbounded-mixing``."""
+    """Add one ``--name`` per choice field and per :data:`PARSED` field of the options, the
+    ``--name`` / ``--no-name`` pair (and aliases) of each :data:`SWITCHES` field, and ``--unbounded-mixing``."""
     for name, allowed in choices().items():
         parser.add_argument(
             "--" + name.replace("_", "-"), default=None, choices=allowed, help=f"(default: {_DEFAULTS[name]})"
         )
     for name, (_, text) in PARSED.items():
         parser.add_argument("--" + name.replace("_", "-"), default=None, help=f"{text} (default: {_DEFAULTS[name]})")
+    for name, (text, aliases) in SWITCHES.items():
+        flag = "--" + name.replace("_", "-")
+        parser.add_argument(
+            flag,
+            dest=name,
+            default=None,
+            action=argparse.BooleanOptionalAction,
+            help=f"{text} (default: {_DEFAULTS[name]})",
+        )
+        for alias in aliases:
+            parser.add_argument(
+                alias, dest=name, action="store_false", default=None, help=f"the same as --no-{flag[2:]}"
+            )
     parser.add_argument("--unbounded-mixing", action="store_true", help="the paper's mu in [0, 1] (may be infeasible)")
 
 
@@ -55,6 +81,9 @@ def mechanism_options(args: argparse.Namespace) -> dict[str, Any]:
     for name, (parse, _) in PARSED.items():
         if getattr(args, name) is not None:
             options[name] = parse(getattr(args, name))
+    for name in SWITCHES:
+        if getattr(args, name) is not None:
+            options[name] = getattr(args, name)
     if args.unbounded_mixing:
         options["bounded_mixing"] = False
     return options

@@ -41,14 +41,15 @@ def outcome_summary(outcome: planners.Outcome) -> str:
     """Social valuation, safety margins (at the samples and in continuous time), central calls,
     time and status, one per line."""
     r = outcome.problem.radius
-    verdict = "samples and continuous time" if outcome.safety.continuous else "samples"
+    # what ``safe`` covers: the whole path (the default) or only the samples (``inter_sample_safety=False``)
+    verdict = "at the samples and between them" if outcome.safety.continuous else "at the samples only"
     lines = [
         f"social valuation       {_fmt(outcome.social_valuation)}",
         f"min separation         {outcome.min_separation:.4f} m at samples, "
         f"{outcome.min_separation_continuous:.4f} m continuous (2r = {2 * r:g} m)",
         f"min obstacle clearance {outcome.min_obstacle_clearance:.4f} m at samples, "
         f"{outcome.min_obstacle_clearance_continuous:.4f} m continuous (r = {r:g} m)",
-        f"safe                   {outcome.safe} (checked at {verdict})",
+        f"safe                   {outcome.safe} (checked {verdict})",
         f"central calls          {outcome.central_calls}",
         f"time                   {outcome.timings.get('total_s', float('nan')):.2f} s",
         f"status                 {outcome.status.value}" + (f" ({outcome.message})" if outcome.message else ""),
