@@ -1,13 +1,14 @@
-"""What ``inter_sample_safety=True`` costs: the table of docs/reliability.md ("What it costs").
+"""What the default ``inter_sample_safety=True`` costs against the paper's sampled-only option: the
+table of docs/reliability.md ("What the default costs, and what the sampled-only option saves").
 
     python benchmarks/inter_sample_cost.py [--variant P4] [--seeds 0,1,2,3,4]
 
 For ``paper-nominal`` and the Monte Carlo protocol's draws (a sampled scenario and its x100
 misreporter, :func:`aam_vcg_env.studies.tasks.montecarlo_case`), with the protocol's reports and with
-everyone truthful, it runs the variant with and without the option and prints the social
-valuation ``V = -sum_i J_i(true)`` of both, the cost ``V(default) - V(option)``, the change of the
-reported social cost, the Stage-1 solver that produced each plan, and the continuous-time margins
-(separation / obstacle clearance, metres).
+everyone truthful, it runs the variant with the sampled-only option (``inter_sample_safety=False``)
+and with the default and prints the social valuation ``V = -sum_i J_i(true)`` of both, the cost
+``V(sampled-only) - V(default)``, the change of the reported social cost, the Stage-1 solver that
+produced each plan, and the continuous-time margins (separation / obstacle clearance, metres).
 """
 
 from __future__ import annotations
@@ -41,26 +42,29 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", default="0,1,2,3,4")
     args = parser.parse_args(argv)
     seeds = [int(s) for s in args.seeds.split(",") if s]
-    print("| case | reports | -V default | -V inter-sample | cost in V | reported social cost | Stage 1 | margins |")
+    print(
+        "| case | reports | -V sampled-only | -V inter-sample (default) | cost in V | reported social cost "
+        "| Stage 1 | margins |"
+    )
     print("| --- | --- | ---: | ---: | ---: | ---: | --- | --- |")
     for profile in ("protocol", "truthful"):
         for name, problem, lam in cases(seeds):
             lam = lam if profile == "protocol" else [1.0] * problem.n_agents
+            sampled = planners.run(problem, lam, args.variant, inter_sample_safety=False)
             default = planners.run(problem, lam, args.variant)
-            option = planners.run(problem, lam, args.variant, inter_sample_safety=True)
-            if not (default.ok and option.ok):
-                print(f"| {name} | {profile} | {default.status.value} | {option.status.value} | | | | |")
+            if not (sampled.ok and default.ok):
+                print(f"| {name} | {profile} | {sampled.status.value} | {default.status.value} | | | | |")
                 continue
-            cost = default.social_valuation - option.social_valuation
-            reported = option.reported_cost.sum() / default.reported_cost.sum() - 1
+            cost = sampled.social_valuation - default.social_valuation
+            reported = default.reported_cost.sum() / sampled.reported_cost.sum() - 1
             margins = " -> ".join(
                 f"{o.min_separation_continuous:.3f} / {o.min_obstacle_clearance_continuous:.3f}"
-                for o in (default, option)
+                for o in (sampled, default)
             )
             print(
-                f"| {name} | {profile} | {-default.social_valuation:,.0f} | {-option.social_valuation:,.0f} "
-                f"| {cost:+,.0f} ({cost / abs(default.social_valuation):+.4%}) | {reported:+.4%} "
-                f"| {stage1_solver(default)} / {stage1_solver(option)} | {margins} |",
+                f"| {name} | {profile} | {-sampled.social_valuation:,.0f} | {-default.social_valuation:,.0f} "
+                f"| {cost:+,.0f} ({cost / abs(sampled.social_valuation):+.4%}) | {reported:+.4%} "
+                f"| {stage1_solver(sampled)} / {stage1_solver(default)} | {margins} |",
                 flush=True,
             )
     return 0
