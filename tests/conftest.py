@@ -17,6 +17,7 @@ Monte Carlo, compact, hand-made, one outcome of each status) belong in one conft
 
 from __future__ import annotations
 
+import dataclasses
 import fcntl
 import os
 import pickle
@@ -238,6 +239,15 @@ class RunCache:
         return value
 
 
+#: the options' defaults: an option given at its default is the same run (one cache entry, not two)
+_DEFAULT_OPTIONS = {f.name: f.default for f in dataclasses.fields(planners.MechanismOptions)}
+
+
+def options_key(options: dict) -> str:
+    """The cache-key suffix of ``options``: the ones that differ from the defaults, sorted."""
+    return "".join(f"-{k}={v}" for k, v in sorted(options.items()) if v != _DEFAULT_OPTIONS.get(k, object()))
+
+
 @pytest.fixture(scope="session")
 def run_cache(tmp_path_factory: pytest.TempPathFactory) -> RunCache:
     base = tmp_path_factory.getbasetemp()
@@ -261,7 +271,7 @@ def nominal_run(run_cache, nominal_problem, nominal_multipliers) -> Callable[...
     computed once per session."""
 
     def get(variant: str, **options) -> planners.Outcome:
-        key = "nominal-" + variant + "".join(f"-{k}={v}" for k, v in sorted(options.items()))
+        key = "nominal-" + variant + options_key(options)
         return run_cache.get(key, lambda: planners.run(nominal_problem, nominal_multipliers, variant, **options))
 
     return get
@@ -286,7 +296,7 @@ def small_run(run_cache) -> Callable[..., planners.Outcome]:
     def get(name: str, variant: str, multipliers=None, **options) -> planners.Outcome:
         problem = builders[name]()
         lam = [1.0] * problem.n_agents if multipliers is None else list(multipliers)
-        key = f"small-{name}-{variant}-{lam}" + "".join(f"-{k}={v}" for k, v in sorted(options.items()))
+        key = f"small-{name}-{variant}-{lam}" + options_key(options)
         return run_cache.get(key, lambda: planners.run(problem, lam, variant, **options))
 
     return get
@@ -300,7 +310,7 @@ def compact_run(run_cache) -> Callable[..., planners.Outcome]:
     def get(variant: str, multipliers=None, n_agents: int = 2, **options) -> planners.Outcome:
         problem = scenarios.get("compact", n_agents=n_agents)
         lam = scenarios.nominal_multipliers(n_agents) if multipliers is None else multipliers
-        key = f"compact{n_agents}-{variant}-{lam}" + "".join(f"-{k}={v}" for k, v in sorted(options.items()))
+        key = f"compact{n_agents}-{variant}-{lam}" + options_key(options)
         return run_cache.get(key, lambda: planners.run(problem, lam, variant, **options))
 
     return get
@@ -336,11 +346,13 @@ def _status_route(status: str) -> planners.Outcome:
         "stage1_failed": lambda: planners.run(planners.Problem(agents=(stuck,)), [1], "P4"),
         "corridor_failed": lambda: planners.run(compact2, [1, 100], "P5", qp_max_iter=1),
         "final_infeasible": lambda: planners.run(compact3, [1, 1, 1], "P4", bounded_mixing=False),
+        # agent 0's per-term misreport: its execution QP (true type) is not its final re-solve
         "execution_failed": lambda: _first_status(
-            "execution_failed", compact2, [[1.0, 1.0], [0.01, 100.0]], "P4", range(6, 30)
+            "execution_failed", compact2, [[0.01, 100.0], [1.0, 1.0]], "P4", range(6, 30)
         ),
         "pivot_failed": _pivot_failed_outcome,
-        "unsafe": lambda: planners.run(compact3, [1, 1, 100], "P4", continuous_safety=True),
+        # the paper's sampled-only plan cuts a wall corner between samples: unsafe when checked there
+        "unsafe": lambda: planners.run(compact3, [1, 1, 100], "P4", inter_sample_safety=False, continuous_safety=True),
     }
     return routes[status]()
 

@@ -97,7 +97,7 @@ def run_digest() -> str:
     """Outcomes of planners.run across variants and options (the JSON without timings, and the arrays)."""
     problem = scenarios.compact(2)
     parts = []
-    for variant, options in (("P2", {}), ("P4", {}), ("P5", {}), ("P4", {"inter_sample_safety": True})):
+    for variant, options in (("P2", {}), ("P4", {}), ("P5", {}), ("P4", {"inter_sample_safety": False})):
         outcome = planners.run(problem, [1.0, 100.0], variant, **options)
         parts.append([outcome.to_dict(include_timings=False), outcome.states, outcome.allocation.mixing])
     return digest(parts)

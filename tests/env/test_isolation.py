@@ -3,12 +3,13 @@ child process; two environments run one after the other; a cache-off replay; an 
 pickle round trip):
 
 - whole episodes (observations, rewards, infos) and ``planners.run`` outcomes across P2/P4/P5
-  and the inter-sample option are bit-for-bit equal in child interpreters with different
-  ``PYTHONHASHSEED`` values;
+  (with the default inter-sample safety) and the sampled-only option are bit-for-bit equal in
+  child interpreters with different ``PYTHONHASHSEED`` values;
 - two environments stepping *interleaved* in one process (sharing the process-wide solver cache,
   outcome caches off) give exactly what each gives alone in a fresh interpreter;
 - no state leaks between problems of the same shape through the reused solvers, including the
-  warm-started leave-one-out runs (``loo_guess="allocation"``) and the inter-sample solvers;
+  warm-started leave-one-out runs (``loo_guess="allocation"``), the inter-sample solvers (the
+  default) and the sampled-only ones;
 - an environment pickled mid-episode continues identically in another process.
 
 Digests (``isolation_helpers.digest``) hash every float by its exact hex form.
@@ -99,7 +100,7 @@ def outcome_arrays(outcome: planners.Outcome) -> dict:
         ("P4", {}),
         ("P5", {}),
         ("P4", {"loo_guess": "allocation"}),
-        ("P4", {"inter_sample_safety": True}),
+        ("P4", {"inter_sample_safety": False}),
         ("P4", {"stage1_solver": "ipopt"}),
     ],
 )

@@ -14,7 +14,10 @@ trajectory as ``ok``. No solver is mocked: each failure is produced by the solve
 | a per-term misreport and a QP iteration limit the final    | ``execution_failed``|
 |   re-solves meet but an execution QP does not              |                    |
 | a QP iteration limit one leave-one-out run misses          | ``pivot_failed``   |
-| ``continuous_safety=True`` without ``inter_sample_safety`` | ``unsafe``         |
+| ``continuous_safety=True`` with the paper's sampled-only   | ``unsafe``         |
+|   planning (``inter_sample_safety=False``)                 |                    |
+
+Every other route runs with the default inter-sample safety.
 
 Over 350 lines: one test per failure route of the table (the pivot-failure routes take several), each
 with its environment counterpart, sharing the compact scenarios defined here.
@@ -36,9 +39,13 @@ from planners import scenarios
 S = planners.Status
 FAILED = (S.STAGE1_FAILED, S.CORRIDOR_FAILED, S.FINAL_INFEASIBLE, S.EXECUTION_FAILED)
 COMPACT2, COMPACT3 = scenarios.get("compact", n_agents=2), scenarios.get("compact", n_agents=3)
-#: compact(2) with a per-term misreport of agent 1: its reported Q/R ratio differs from its true one,
-#: so its execution QP (true type) is a different problem from its final re-solve (reported type)
-PER_TERM = [[1.0, 1.0], [0.01, 100.0]]
+#: compact(2) with a per-term misreport of agent 0: its reported Q/R ratio differs from its true one,
+#: so its execution QP (true type) is a different problem from its final re-solve (reported type).
+#: (Agent 1's misreport was the route under the sampled-only default; with the inter-sample rows no
+#: limit separates its Stage-2 QPs from its execution QP, agent 0's does: 12-13 and 15-16.)
+PER_TERM = [[0.01, 100.0], [1.0, 1.0]]
+#: the paper's sampled-only planning with the continuous-time check in the verdict: the unsafe route
+SAMPLED_CHECKED = {"inter_sample_safety": False, "continuous_safety": True}
 
 
 def tight_tunnel(distance: float = 8.6, landing_step: int = 13) -> planners.Problem:
@@ -213,7 +220,7 @@ def test_final_infeasible_in_the_environment():
 # -- execution_failed ----------------------------------------------------------------------------------------
 def execution_failure_limit() -> int:
     """A QP iteration limit at which compact(2) under P1 with :data:`PER_TERM` allocates (every final
-    re-solve succeeds) but agent 1's execution QP fails (PIQP and its IPOPT fallback)."""
+    re-solve succeeds) but agent 0's execution QP fails (PIQP and its IPOPT fallback)."""
     for limit in range(6, 30):
         outcome = planners.run(COMPACT2, PER_TERM, "P1", qp_max_iter=limit)
         if outcome.status is S.EXECUTION_FAILED:
@@ -225,7 +232,7 @@ def test_execution_qp_failure(tmp_path):
     limit = execution_failure_limit()
     outcome = planners.run(COMPACT2, PER_TERM, "P1", qp_max_iter=limit)
     assert_failed_contract(outcome, S.EXECUTION_FAILED, tmp_path)
-    assert "execution QP failed for agent(s) [1]" in outcome.message
+    assert "execution QP failed for agent(s) [0]" in outcome.message
     # the allocation itself succeeded: its reported costs are kept, the executed trajectories are not
     assert outcome.allocation.ok and np.all(np.isfinite(outcome.reported_cost))
     records = {r.stage: r for r in outcome.solver_records if not r.success}
@@ -317,10 +324,11 @@ def test_pivot_failure_is_a_failure_reward_in_the_environment(no_order_retries):
 
 # -- unsafe ------------------------------------------------------------------------------------------------------
 def test_continuous_check_without_inter_sample_corridors_is_unsafe(tmp_path):
-    """The sampled plan of compact(3) cuts a wall corner between samples: with the continuous-time
-    check in the verdict it is ``unsafe``; with the inter-sample corridors it is certified ok."""
+    """The paper's sampled-only plan of compact(3) cuts a wall corner between samples: with the
+    continuous-time check in the verdict it is ``unsafe``; with the inter-sample corridors (the
+    default) it is certified ok."""
     lam = scenarios.nominal_multipliers(3)
-    outcome = planners.run(COMPACT3, lam, "P4", continuous_safety=True)
+    outcome = planners.run(COMPACT3, lam, "P4", **SAMPLED_CHECKED)
     assert outcome.status is S.UNSAFE and not outcome.safe
     assert "continuous-time obstacle clearance" in outcome.message
     # the trajectories and numbers are still reported (so the violation can be inspected) ...
@@ -328,14 +336,14 @@ def test_continuous_check_without_inter_sample_corridors_is_unsafe(tmp_path):
     assert outcome.min_obstacle_clearance_continuous < COMPACT3.radius - 1e-3
     data = outcome.to_dict()
     assert data["status"] == "unsafe" and data["safe"] is False and data["continuous_safety"] is True
-    # ... and enforcing inter-sample safety fixes it
-    strict = planners.run(COMPACT3, lam, "P4", inter_sample_safety=True)
+    # ... and enforcing inter-sample safety (the default) fixes it
+    strict = planners.run(COMPACT3, lam, "P4")
     assert strict.ok and strict.safe and strict.safety.continuous
 
 
 def test_unsafe_in_the_environment():
     """``unsafe`` is a failure for the rewards: every agent gets ``failure_utility * s_i``."""
-    config = {"scenario": "compact", "n_agents": 3, "mechanism_options": {"continuous_safety": True}}
+    config = {"scenario": "compact", "n_agents": 3, "mechanism_options": SAMPLED_CHECKED}
     assert_env_survives(config, scenarios.nominal_multipliers(3), S.UNSAFE, COMPACT3)
 
 
@@ -361,20 +369,22 @@ def test_no_route_returns_an_unsafe_ok_outcome():
     (``conftest.independent_violations``: sampled and exact continuous-time distances and clearances,
     bounds, dynamics, start and landing; none of :mod:`planners.safety`): an ``ok`` outcome has no
     violation, a failed one is never safe, and the one ``unsafe`` route has a violation the
-    independent check finds too (between the samples: a wall corner is cut)."""
+    independent check finds too (between the samples: a wall corner is cut by the paper's
+    sampled-only plan)."""
     runs = [
         (COMPACT2, [1.0, 100.0], "P4", {"stage1_solver": "ipopt", "stage1_max_iter": 2}),
         (tight_tunnel(), [1.0, 1.0], "P4", {}),
         (COMPACT3, [1.0, 1.0, 1.0], "P4", {"bounded_mixing": False}),
         (COMPACT2, [1.0, 100.0], "P5", {"qp_max_iter": 1}),
-        (COMPACT3, scenarios.nominal_multipliers(3), "P4", {"continuous_safety": True}),
-        (COMPACT3, scenarios.nominal_multipliers(3), "P4", {"inter_sample_safety": True}),
+        (COMPACT3, scenarios.nominal_multipliers(3), "P4", SAMPLED_CHECKED),
         (COMPACT3, scenarios.nominal_multipliers(3), "P4", {}),
+        (COMPACT3, scenarios.nominal_multipliers(3), "P4", {"inter_sample_safety": False}),
     ]
-    statuses = []
+    statuses, outcomes = [], []
     for problem, lam, variant, options in runs:
         outcome = planners.run(problem, lam, variant, **options)
-        continuous = bool(options.get("continuous_safety", options.get("inter_sample_safety", False)))
+        outcomes.append(outcome)
+        continuous = bool(options.get("continuous_safety", options.get("inter_sample_safety", True)))
         assert outcome.safety.continuous is continuous
         violations = independent_violations(problem, outcome.states, outcome.controls, continuous)
         assert outcome.safe == (not violations), (options, violations, outcome.safety.violations)
@@ -382,17 +392,17 @@ def test_no_route_returns_an_unsafe_ok_outcome():
             assert violations == [], (options, violations)
         statuses.append(outcome.status)
     assert statuses == [S.STAGE1_FAILED, S.STAGE1_FAILED, S.FINAL_INFEASIBLE, S.CORRIDOR_FAILED, S.UNSAFE, S.OK, S.OK]
-    # the unsafe plan is the default plan with the continuous check in the verdict: sampled ok ...
-    default = planners.run(COMPACT3, scenarios.nominal_multipliers(3), "P4")
-    assert independent_violations(COMPACT3, default.states, default.controls) == []
+    # the unsafe plan is the sampled-only plan with the continuous check in the verdict: sampled ok ...
+    sampled = outcomes[-1]
+    assert independent_violations(COMPACT3, sampled.states, sampled.controls) == []
     # ... and the independent check sees it cut the wall between the samples
-    cut = independent_violations(COMPACT3, default.states, default.controls, continuous=True)
+    cut = independent_violations(COMPACT3, sampled.states, sampled.controls, continuous=True)
     assert cut and all("obstacle between the samples" in v for v in cut), cut
     # the two continuous-time computations (roots of the quartic here, bisection in planners.safety) agree
-    pos, vel = default.states[:, :, :2], default.states[:, :, 2:]
+    pos, vel = sampled.states[:, :, :2], sampled.states[:, :, 2:]
     clearance = min(
-        continuous_distance(pos[i] - np.asarray(o.center), vel[i], default.controls[i], COMPACT3.dynamics.dt) - o.radius
+        continuous_distance(pos[i] - np.asarray(o.center), vel[i], sampled.controls[i], COMPACT3.dynamics.dt) - o.radius
         for i in range(COMPACT3.n_agents)
         for o in COMPACT3.obstacles
     )
-    assert clearance == pytest.approx(default.min_obstacle_clearance_continuous, abs=1e-9)
+    assert clearance == pytest.approx(sampled.min_obstacle_clearance_continuous, abs=1e-9)

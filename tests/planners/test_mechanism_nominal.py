@@ -101,12 +101,23 @@ def test_outcome_identities_hold(nominal_run, variant):
     np.testing.assert_allclose(outcome.utility, -outcome.true_cost - outcome.transfer, atol=1e-12 * scale)
 
 
+#: a pivot cost's tolerance relative to itself: the pipeline is a local solver stopped at a 1e-7
+#: relative cost change (SCP), and its transfers moved by up to 6.5e-6 of the reported social cost
+#: when Stage 1's solver changed (docs/performance.md); a transfer this close to zero is zero
+PIVOT_RTOL = 2e-6
+
+
 @pytest.mark.parametrize("variant", ["P2", "P3", "P4", "P5"])
 def test_transfers_are_charges(nominal_run, variant):
-    """Every agent delays someone in the single-file tunnel: every transfer is a positive charge,
-    from the leave-one-out pipeline."""
+    """Agents 2 and 3 delay someone in the single-file tunnel: their transfers are positive charges,
+    from the leave-one-out pipeline. Agent 1 lands last and delays nobody measurably: its transfer is
+    zero within the pipeline's tolerance. (It was +169 under P4 and +185 under P2, 4e-7 of its pivot
+    cost, under the paper's sampled-only safety; with the inter-sample default the run without it ends
+    about 390 above the others' cost in ``y*``, 9e-7: a small credit, the local-optimum pivot of
+    DESIGN section 3.)"""
     outcome = nominal_run(variant)
-    assert np.all(outcome.transfer > 0.0), outcome.transfer
+    assert np.all(outcome.transfer[1:] > 1e-5 * outcome.pivot_cost[1:]), outcome.transfer
+    assert abs(outcome.transfer[0]) <= PIVOT_RTOL * outcome.pivot_cost[0], outcome.transfer
     assert outcome.pivot_source == ("pipeline",) * 3
 
 

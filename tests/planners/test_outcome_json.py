@@ -236,9 +236,10 @@ def test_failed_outcome_writes_nulls(tmp_path):
 
 def test_final_infeasible_outcome_writes_nulls(tmp_path):
     """The paper's unbounded mixing leaves a compact agent outside its corridor: a status, not a crash.
-    (With IPOPT's Stage 1; the SCP nominal of compact-2 happens to leave the re-solve feasible.)"""
-    problem = scenarios.get("compact")
-    outcome = planners.run(problem, scenarios.nominal_multipliers(2), "P4", bounded_mixing=False, stage1_solver="ipopt")
+    (compact-3 with truthful reports; on compact-2 the inter-sample nominal of either Stage-1 solver
+    happens to leave every re-solve feasible.)"""
+    problem = scenarios.get("compact", n_agents=3)
+    outcome = planners.run(problem, [1.0, 1.0, 1.0], "P4", bounded_mixing=False)
     assert outcome.status is planners.Status.FINAL_INFEASIBLE, outcome.status
     data = load_strict(outcome.save_json(tmp_path / "final.json"))
     assert data["status"] == "final_infeasible"

@@ -8,7 +8,9 @@ field, or both P4 and P5 return an outcome with a status, and
 - an ``ok`` (or ``pivot_failed``) outcome passes an *independent* check written in the tests
   (``conftest.independent_violations``, explicit numpy, not :mod:`planners.safety`): pairwise
   distance ``>= 2r``, obstacle clearance ``>= r``, speed and control bounds, dynamics residual,
-  start and landing (and the continuous-time distances when the outcome's verdict includes them);
+  start and landing, and the continuous-time distances when the outcome's verdict includes them
+  (it does by default: P4 and P5 run with the default inter-sample safety, and their verdict must
+  cover the whole path);
   its numbers are finite, its costs recompute, the transfer identities hold (here and from its
   JSON), and the continuous-time margins are ordered ``certified <= continuous <= sampled``;
 - a failed outcome has no numbers (NaN) and is never called safe;
@@ -18,7 +20,8 @@ field, or both P4 and P5 return an outcome with a status, and
   variants (``unsafe`` and ``pivot_failed`` do not count as solved). The ci draws solve 6 of 6
   accepted per band (one refused each) and 5 of 5 with the inter-sample option.
 
-A second property runs the inter-sample option and falsifies its certificate by dense sampling.
+A second property runs the inter-sample option (the default, passed explicitly) on P3-P5 and
+falsifies its certificate by dense sampling.
 
 **Profiles.** ``HYPOTHESIS_PROFILE=ci`` (the default: few, derandomized examples, so CI is
 reproducible and a couple of minutes long) or ``HYPOTHESIS_PROFILE=nightly`` (many more, random,
@@ -223,6 +226,7 @@ def check_draw(data: dict) -> str:
         return "refused"
     p4 = planners.run(problem, data["multipliers"], "P4")
     p5 = planners.run(problem, data["multipliers"], "P5")
+    assert p4.safety.continuous and p5.safety.continuous  # the default verdict covers the whole path
     check_outcome(problem, p4)
     check_outcome(problem, p5)
     usable = (planners.Status.OK, planners.Status.PIVOT_FAILED)

@@ -76,10 +76,12 @@ def test_screened_rows_give_the_unscreened_solution(inter_sample):
 def test_a_fine_step_retried_coarse_keeps_its_rows():
     """Monte Carlo draw 31 with its x100 misreport: in one leave-one-out Stage 1 a fine QP stalls and is
     retried coarse. The retried step kept no rows, and the KKT test of the next line then raised a
-    TypeError out of planners.run (found by the full-size Monte Carlo); now the run is ok."""
+    TypeError out of planners.run (found by the full-size Monte Carlo); now the run is ok. The stall
+    is one of the sampled rows (the paper's sampled-only safety, the default when it was found); the
+    inter-sample SCP of this draw does not reach it, so the regression pins the sampled semantics."""
     problem, liar = scenarios.montecarlo_case(31)
     multipliers = [1.0] * problem.n_agents
     multipliers[liar] = 100.0
-    outcome = planners.run(problem, multipliers, "P4")
+    outcome = planners.run(problem, multipliers, "P4", inter_sample_safety=False)
     assert outcome.status is planners.Status.OK, outcome.message
     assert any("retried coarse" in r.return_status for r in outcome.solver_records if r.stage == "stage1")
