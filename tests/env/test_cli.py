@@ -61,6 +61,40 @@ def test_run_compact_writes_json_and_figures(tmp_path, capsys):
     assert "transfer" in out and "utility" in out
     assert "status                 ok" in out
     assert str(json_path) in out
+    # by default safety is planned and checked between the samples too, and the summary says so
+    assert data["continuous_safety"] is True
+    assert "safe                   True (checked at the samples and between them)" in out
+
+
+@pytest.mark.parametrize(
+    ("flags", "expected"),
+    [
+        ([], {}),
+        (["--inter-sample-safety"], {"inter_sample_safety": True}),
+        (["--no-inter-sample-safety"], {"inter_sample_safety": False}),
+        (["--sampled-safety"], {"inter_sample_safety": False}),
+    ],
+)
+@pytest.mark.parametrize("command", ["run", "sweep", "montecarlo", "probe"])
+def test_safety_flags_reach_the_options(command, flags, expected):
+    """``--no-inter-sample-safety`` (or ``--sampled-safety``) asks for the paper's sampled-only safety
+    in every command with mechanism flags; no flag leaves the default (inter-sample safety)."""
+    options = cli.mechanism_options(cli.build_parser().parse_args([command, *flags]))
+    assert options == expected
+    resolved = planners.MechanismOptions.from_mapping(options)
+    assert resolved.inter_sample_safety is expected.get("inter_sample_safety", True)
+    assert resolved.continuous_safety is resolved.inter_sample_safety
+
+
+def test_run_with_sampled_safety(tmp_path, capsys):
+    """The flag reaches the run: the outcome's verdict covers the samples only, as the summary says."""
+    json_path = tmp_path / "o.json"
+    code = cli.main(["run", "--scenario", "compact", "--sampled-safety", "--json", str(json_path)])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    data = json.loads(json_path.read_text())
+    assert data["status"] == "ok" and data["continuous_safety"] is False
+    assert "safe                   True (checked at the samples only)" in out
 
 
 @pytest.mark.parametrize("variant", ["P2", "P5"])
@@ -157,3 +191,4 @@ def test_default_run_writes_results_in_cwd(tmp_path, monkeypatch, capsys, nomina
     np.testing.assert_allclose([a["transfer"] for a in data["agents"]], reference.transfer, rtol=1e-9)
     np.testing.assert_allclose([a["true_cost"] for a in data["agents"]], reference.true_cost, rtol=1e-12)
     assert "paper-nominal - P4" in out
+    assert "safe                   True (checked at the samples and between them)" in out

@@ -560,7 +560,8 @@ def test_every_round_draws_a_new_scenario_from_the_episode_rng():
 
 # -- the defaults and the paper's scenarios -----------------------------------------------------------------
 def test_default_env_is_the_paper_nominal_case_under_p4():
-    """The documented defaults drive the env: paper-nominal, P4, utility reward (one nominal step)."""
+    """The documented defaults drive the env: paper-nominal, P4, utility reward, safety planned and
+    checked between the samples too (one nominal step)."""
     env = aam_vcg_env.parallel_env()
     observations, _ = env.reset(seed=0)
     assert env.possible_agents == ["agent_0", "agent_1", "agent_2"]
@@ -570,6 +571,7 @@ def test_default_env_is_the_paper_nominal_case_under_p4():
     _, rewards, terminations, _, infos = env.step(actions)
     outcome = env.last_outcome
     assert outcome.variant == "P4" and outcome.status == planners.Status.OK
+    assert outcome.safety.continuous and all(infos[a]["safe"] is True for a in env.possible_agents)
     assert outcome.multipliers[:, 0] == pytest.approx([1.0, 1.0, 100.0], rel=1e-6)
     assert all(terminations.values())
     assert [rewards[a] for a in env.possible_agents] == outcome.utility.tolist()

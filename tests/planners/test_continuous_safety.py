@@ -1,4 +1,5 @@
-"""Continuous-time safety (issue 6): the certificate between samples and the inter-sample option.
+"""Continuous-time safety (issue 6): the certificate between samples and the inter-sample option,
+the default since issue 13 (``inter_sample_safety=False`` is the paper's sampled-only semantics).
 
 Under the zero-order hold the position between two samples is a quadratic Bezier curve with
 control points ``p_k, p_k + dt/2 v_k, p_{k+1}``. Pinned here:
@@ -9,10 +10,14 @@ control points ``p_k, p_k + dt/2 v_k, p_{k+1}``. Pinned here:
 - two agents can be far apart at every sample and still collide in between, and only the
   continuous check sees it;
 - every outcome reports the continuous-time margins (``certified <= continuous <= sampled``);
-  without the option the compact case really cuts a wall corner between samples;
+  with the sampled-only semantics the compact case really cuts a wall corner between samples;
 - with ``inter_sample_safety=True`` the executed trajectories are certified (the hull bound
   itself clears ``2r`` and ``r``), their control points lie in their interval rows, and the
-  nominal trajectory lies in its interval rows for every bounded split.
+  nominal trajectory lies in its interval rows for every bounded split;
+- the default: ``MechanismOptions()`` plans and checks between the samples, the default P4 run
+  of ``paper-nominal`` is ok and clears ``2r`` and ``r`` in continuous time by a check written
+  here (``conftest.continuous_distance``), and the sampled-only run of the same case is ok with a
+  continuous separation below ``2r`` (the paper's semantics, kept for reproduction).
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ import json
 
 import numpy as np
 import pytest
+from conftest import continuous_distance, independent_violations
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -162,13 +168,13 @@ def test_obstacle_corner_cut_between_samples():
 
 # -- every outcome reports it ---------------------------------------------------------------------------
 def test_outcome_reports_the_continuous_margins(compact_run, tmp_path):
-    outcome = compact_run("P4", n_agents=3)
+    outcome = compact_run("P4", n_agents=3, inter_sample_safety=False)
     assert outcome.ok and outcome.safe and not outcome.safety.continuous
     s = outcome.safety
     assert s.min_separation_certified <= outcome.min_separation_continuous <= outcome.min_separation + 1e-12
     assert s.min_obstacle_clearance_certified <= outcome.min_obstacle_clearance_continuous
     assert outcome.min_obstacle_clearance_continuous <= outcome.min_obstacle_clearance + 1e-12
-    # the sampled plan cuts the wall's corner by ~4 mm between samples: why the option exists
+    # the sampled-only plan cuts the wall's corner by ~4 mm between samples: why the option is the default
     assert outcome.min_obstacle_clearance >= outcome.problem.radius - TOL
     assert outcome.min_obstacle_clearance_continuous < outcome.problem.radius - 1e-3
     data = json.loads(outcome.save_json(tmp_path / "o.json").read_text())
@@ -177,7 +183,11 @@ def test_outcome_reports_the_continuous_margins(compact_run, tmp_path):
     assert data["continuous_safety"] is False
     summary = outcome_summary(outcome)
     assert f"{outcome.min_separation_continuous:.4f} m continuous" in summary
-    assert "checked at samples" in summary
+    assert "safe                   True (checked at the samples only)" in summary
+    # the default run's summary says what its verdict covers
+    assert "safe                   True (checked at the samples and between them)" in outcome_summary(
+        compact_run("P4", n_agents=3)
+    )
 
 
 def test_failed_outcome_reports_null_continuous_margins(tmp_path):
@@ -243,10 +253,11 @@ def test_inter_sample_p5_not_above_p4(compact_run):
 
 
 def test_inter_sample_option_costs_social_valuation_on_compact(compact_run):
-    """Enforcing inter-sample safety restricts every stage: it never helps here, and costs little."""
-    default, strict = compact_run("P4", n_agents=3), compact_run("P4", n_agents=3, inter_sample_safety=True)
-    assert strict.social_valuation <= default.social_valuation
-    assert (default.social_valuation - strict.social_valuation) / abs(default.social_valuation) < 1e-2
+    """Enforcing inter-sample safety (the default) restricts every stage: it never helps here, and
+    costs little against the paper's sampled-only semantics."""
+    sampled, strict = compact_run("P4", n_agents=3, inter_sample_safety=False), compact_run("P4", n_agents=3)
+    assert strict.social_valuation <= sampled.social_valuation
+    assert (sampled.social_valuation - strict.social_valuation) / abs(sampled.social_valuation) < 1e-2
 
 
 @pytest.mark.parametrize("solver", ["ipopt", "scp"])
@@ -276,7 +287,62 @@ def test_new_options_are_validated(options, field):
 
 
 def test_continuous_safety_follows_the_option_unless_given():
-    assert planners.MechanismOptions().continuous_safety is False
+    assert planners.MechanismOptions(inter_sample_safety=False).continuous_safety is False
     assert planners.MechanismOptions(inter_sample_safety=True).continuous_safety is True
-    assert planners.MechanismOptions(continuous_safety=True).continuous_safety is True
+    assert planners.MechanismOptions(inter_sample_safety=False, continuous_safety=True).continuous_safety is True
     assert planners.MechanismOptions(inter_sample_safety=True, continuous_safety=False).continuous_safety is False
+
+
+# -- the default (issue 13): safety between the samples too ---------------------------------------------------
+def test_the_default_options_plan_and_check_between_the_samples():
+    options = planners.MechanismOptions()
+    assert options.inter_sample_safety is True and options.continuous_safety is True
+    assert planners.MechanismOptions.from_mapping({}).continuous_safety is True
+
+
+def independent_continuous_margins(problem: planners.Problem, outcome: planners.Outcome) -> tuple[float, float]:
+    """The least pairwise distance and obstacle clearance over continuous time of the executed
+    trajectories, from the exact zero-order-hold curves (``conftest.continuous_distance``: roots of
+    the quartic, no code of :mod:`planners.safety`)."""
+    pos, vel, u, dt = outcome.states[:, :, :2], outcome.states[:, :, 2:], outcome.controls, problem.dynamics.dt
+    n = problem.n_agents
+    separation = min(
+        continuous_distance(pos[i] - pos[j], vel[i] - vel[j], u[i] - u[j], dt)
+        for i in range(n)
+        for j in range(i + 1, n)
+    )
+    clearance = min(
+        continuous_distance(pos[i] - np.asarray(o.center, dtype=float), vel[i], u[i], dt) - o.radius
+        for i in range(n)
+        for o in problem.obstacles
+    )
+    return separation, clearance
+
+
+def test_the_default_nominal_run_is_safe_between_the_samples(nominal_problem, nominal_run):
+    outcome = nominal_run("P4")
+    assert outcome.status is planners.Status.OK, outcome.message
+    assert outcome.safe and outcome.safety.continuous
+    r = nominal_problem.radius
+    separation, clearance = independent_continuous_margins(nominal_problem, outcome)
+    assert separation >= 2 * r - 1e-6, separation
+    assert clearance >= r - 1e-6, clearance
+    assert independent_violations(nominal_problem, outcome.states, outcome.controls, continuous=True) == []
+    # the outcome reports the same margins
+    assert outcome.min_separation_continuous == pytest.approx(separation, abs=1e-9)
+    assert outcome.min_obstacle_clearance_continuous == pytest.approx(clearance, abs=1e-9)
+
+
+def test_the_sampled_only_nominal_run_dips_below_2r_between_the_samples(nominal_problem, nominal_run):
+    """The paper's semantics (``inter_sample_safety=False``): safe at every sample, so ``ok``, while
+    two aircraft come closer than ``2r`` between samples (0.594 m) and one cuts a wall (0.279 m)."""
+    outcome = nominal_run("P4", inter_sample_safety=False)
+    assert outcome.status is planners.Status.OK, outcome.message
+    assert outcome.safe and not outcome.safety.continuous
+    r = nominal_problem.radius
+    assert independent_violations(nominal_problem, outcome.states, outcome.controls) == []  # at the samples
+    separation, clearance = independent_continuous_margins(nominal_problem, outcome)
+    assert separation < 2 * r - 1e-3, separation
+    assert clearance < r - 1e-3, clearance
+    assert outcome.min_separation_continuous == pytest.approx(separation, abs=1e-9)
+    assert outcome.min_separation_continuous < 0.6
