@@ -35,14 +35,14 @@ KEYS = (
 #: on purpose by issue 11's Stage 1 (screened SCP through PIQP's own API, extrapolated directions, the KKT
 #: stopping rule: the nominal Stage 1 ends 1.1e-7 from the old fixed point, the transfers within 6.5e-6
 #: of the reported social cost, docs/performance.md), P5 and P6 also by the joint QP's regularization
-#: floor (1e-8) and P6's landing
+#: floor (1e-8) and P6's landing, and by issue 13's inter-sample safety default
 NOMINAL_DIGESTS = {
-    "P1": "3b7aeebb82e8b81a415397cc3b52493ba2136d9575781662f0113d0e2f90e4d6",
-    "P2": "efd641700ea42bd1f774088a85a2972bc140accff092ea0761e5f40bab89926f",
-    "P3": "cd8b23a390d78e63128c08a0f54eea48591adfcb6669cb9ddc50429f50748781",
-    "P4": "a0546c27af7d97db22b8b2f27d5d87844eff89937aed50f4cd50f26e3f56c89c",
-    "P5": "718fa066233c9c5b3de9ee30c1df1102f85e001a526652064b9f261aa86e2355",
-    "P6": "e7364b83cdd3cb27d40247a5f7c1a70a713eccfc15e8008d18995259c5f7a2e5",
+    "P1": "7ffdec6af0868f8341e9f830733f998e62f0f0866ac7a8ef3d75c6aa3630ba11",
+    "P2": "b36d3d6fa3ace3fa53a263fc4f056b7f814d20b58353877089675f3a41fa81e0",
+    "P3": "65081b47678a454e50fd6816cd0b2b9e59167702c8382152dfa7ba37cf22b39f",
+    "P4": "622d57fffe514efce1c30d71f53a59104ffc0e39a6de42993b4ff0af52b13578",
+    "P5": "2afea2cccdd3e009180f2a021d1ff1b288f1fc0b002503138e1199ef08772272",
+    "P6": "c0abc5a8a687ba6eb9e90a4d3a7eae7761dedcd7ed83df6bbd2912d64cec2acc",
 }
 
 
