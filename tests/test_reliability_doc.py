@@ -41,5 +41,5 @@ def test_every_option_is_in_the_validation_table():
 def test_the_measured_cost_is_filled_in():
     text = DOC.read_text()
     assert "MEASURED_COST_TABLE" not in text
-    section = text.split("### What it costs", 1)[1].split("## Tests", 1)[0]
+    section = text.split("### What the default costs", 1)[1].split("## Tests", 1)[0]
     assert "paper-nominal" in section and "seed 4" in section
