@@ -28,7 +28,9 @@ Keys (``default_config()``):
                         candidate passing order (status ``pivot_failed``) gets the failure utility,
                         so a failed pivot never turns an agent's game into P1's unnoticed;
                         ``"fallback"``: its utilities with the fallback pivot (zero transfer).
-``mechanism_options``   keyword options of :func:`planners.run` (``pivot``, ``bounded_mixing``, ...).
+``mechanism_options``   keyword options of :func:`planners.run` (``pivot``, ``bounded_mixing``, ...);
+                        ``{}`` is the planner's defaults, with safety between the samples too
+                        (``{"inter_sample_safety": False}``: the paper's sampled-only safety).
 ``outcome_cache_size``  how many outcomes (keyed by scenario, variant, reports, options) to keep;
                         0 disables the cache.
 ``include_timings``     put wall-clock timings into ``infos`` (non-deterministic; default False).
