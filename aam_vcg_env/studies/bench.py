@@ -17,6 +17,11 @@ misreports x100 as in the paper's nominal case, and:
   the timed runs, before the baseline;
 - ``baseline_stage1_s``: the Opti baseline of the same Stage 1 (``planners.stage1_opti``), and
   ``stage1_objective_gap``: ``(J_fast - J_baseline) / |J_baseline|`` (negative: fast is better).
+
+The mechanism runs with the given options over the defaults, so since issue 13 with inter-sample
+safety; the Opti baseline and the objective gap are the paper's sampled-only Stage 1 (the
+baseline has no inter-sample rows), so ``baseline_ratio`` then divides the sampled baseline's time
+by the inter-sample Stage 1's.
 """
 
 from __future__ import annotations
