@@ -26,7 +26,6 @@ import planners
 from aam_vcg_env.cli.mechanism_flags import add_mechanism_flags, mechanism_options, parse_orders  # noqa: F401
 from aam_vcg_env.rendering.tables import outcome_summary, outcome_table
 from planners import scenarios
-from planners.options import STAGE1_SOLVERS
 
 DEFAULT_RESULTS = Path("results")
 
@@ -96,7 +95,7 @@ def _bench(args: argparse.Namespace) -> int:
     if not variants or any(v not in planners.VARIANTS for v in variants):
         expected = f"expected a comma list of {planners.VARIANTS}"
         raise planners.ValidationError("variants", f"{expected}, got {args.variants!r}")
-    options = {"stage1_solver": args.stage1_solver, "workers": args.workers}
+    options = {**mechanism_options(args), "workers": args.workers}
     report = run_benchmark(
         agents, args.repeats, baseline=not args.no_baseline, options=options,
         progress=lambda text: print(f"bench: {text}", file=sys.stderr, flush=True), variants=variants,
@@ -127,10 +126,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--variants", default="P4", help="variants timed, e.g. P4,P6 (default P4)")
     bench.add_argument("--agents", default="3,5", help="agent counts, e.g. 2,3,4,5,6,7,8,9,10 (default 3,5)")
     bench.add_argument("--repeats", type=int, default=3, help="timed runs per agent count (median)")
-    bench.add_argument("--stage1-solver", default="scp", choices=STAGE1_SOLVERS, help="Stage-1 solver timed")
     bench.add_argument("--workers", type=int, default=1, help="processes for the leave-one-out pipelines")
     bench.add_argument("--no-baseline", action="store_true", help="skip the Opti baseline (slow for large N)")
     bench.add_argument("--json", default=None, help="write the benchmark JSON here")
+    add_mechanism_flags(bench.add_argument_group("mechanism options (default: the planner's)"))
     bench.set_defaults(handler=_bench)
 
     from aam_vcg_env.cli.studies import add_study_commands

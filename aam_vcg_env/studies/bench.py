@@ -19,7 +19,10 @@ misreports x100 as in the paper's nominal case, and for each variant asked for:
   the timed runs, before the baseline;
 - ``baseline_stage1_s``: the Opti baseline of the same Stage 1 (``planners.stage1_opti``), and
   ``stage1_objective_gap``: ``(J_fast - J_baseline) / |J_baseline|`` (negative: fast is better);
-  not for P6, which runs no Stage 1 on the reports.
+  both compare like with like: the baseline has no inter-sample rows, so they use a Stage 1 of the
+  fast solver with the paper's sampled-only rows (``stage1_sampled_s``, one solve), while
+  ``stage1_s`` is the mechanism's own (since issue 13 with inter-sample safety by default); not
+  for P6, which runs no Stage 1 on the reports.
 """
 
 from __future__ import annotations
@@ -59,6 +62,7 @@ class BenchRow:
     execution_s: float
     agent_qp_s: float
     baseline_stage1_s: float
+    stage1_sampled_s: float
     stage1_objective_gap: float
     build_s: float
     stage1_iterations: float
@@ -73,8 +77,9 @@ class BenchRow:
 
     @property
     def baseline_ratio(self) -> float:
-        """``baseline_stage1_s / stage1_s``: how much faster the fast Stage 1 is."""
-        return self.baseline_stage1_s / self.stage1_s
+        """``baseline_stage1_s / stage1_sampled_s``: how much faster the fast Stage 1 is on the
+        baseline's (sampled-only) problem."""
+        return self.baseline_stage1_s / self.stage1_sampled_s
 
 
 def bench_problem(n_agents: int) -> planners.Problem:
@@ -122,9 +127,11 @@ def bench_agents(
         reported_weights(a, m) for a, m in zip(problem.agents, as_report_multipliers(lam, n_agents), strict=True)
     ]
     stage1_solver = options.get("stage1_solver", planners.MechanismOptions().stage1_solver)
-    stage1 = solve_stage1(problem, weights, cache, solver=stage1_solver)
-    baseline_s, gap = float("nan"), float("nan")
+    baseline_s, sampled_s, gap = float("nan"), float("nan"), float("nan")
     if baseline and variant != "P6":
+        # the baseline's problem: the paper's sampled-only rows (the second solve is timed, built solvers)
+        stage1 = [solve_stage1(problem, weights, cache, solver=stage1_solver) for _ in range(2)][-1]
+        sampled_s = stage1.record.seconds
         reference = solve_stage1_opti(problem, weights)
         baseline_s = reference.record.seconds
         if reference.record.success:
@@ -141,6 +148,7 @@ def bench_agents(
         execution_s=timings.get("execution_s", np.nan),
         agent_qp_s=_median(qp_seconds),
         baseline_stage1_s=baseline_s,
+        stage1_sampled_s=sampled_s,
         stage1_objective_gap=float(gap),
         build_s=max(first.timings["total_s"] - timings["total_s"], 0.0),
         stage1_iterations=iterations,

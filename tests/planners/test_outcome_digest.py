@@ -37,14 +37,15 @@ KEYS = (
 #: of the reported social cost, docs/performance.md), P5 and P6 also by the joint QP's regularization
 #: floor (1e-8) and P6's landing; P6 again by its pivots' skipped re-solve (2026-12-16); P1 and P3-P6 by the
 #: final re-solve and execution taking the fixed split as a parameter (not a variable held by equal bounds),
-#: and again (not P2, P3) by 20 preconditioner iterations in the corridor and joint QPs
+#: and again (not P2, P3) by 20 preconditioner iterations in the corridor and joint QPs; every variant by
+#: issue 13's inter-sample safety default
 NOMINAL_DIGESTS = {
-    "P1": "62164a75f6526cb4dd4594472da2d4c4fa9b3874f73c8563ed79d6812e7ddfaf",
-    "P2": "efd641700ea42bd1f774088a85a2972bc140accff092ea0761e5f40bab89926f",
-    "P3": "597ce34742ea8478d04cde43d721707bc0a627e070d871453965baabb2cdf59b",
-    "P4": "ac7311260e218a5672153cd8150303b44ae26dc1bf8c756743ca5c17e6f09e44",
-    "P5": "506ca3ecb608c2dc15338be035eda514aeb786b9719ffae8666d5f2529625c07",
-    "P6": "69f5a27b6a80dfa866b952164c7ac3ad2695595d3b5586ac43af4cd6f3dde7a8",
+    "P1": "dfd95f425e2549441a09c349a5230247086a05ae1f3fd9ced26ba800df1ad2d3",
+    "P2": "89aa4040639d563199dd911a6c7bcf11ecb8dabe9b7f620e9e3a4403b02d69a7",
+    "P3": "e2536887e6d5b84f6b0bd32a65c0f222ea0635f12aacc133f2387ba4de4c0ae1",
+    "P4": "a5daf18076e2e850abf48e455d2b238af7c90ba3442f3a8b47cc2289d9a853e6",
+    "P5": "55bff17254e7bf8cb426f9c6c25e7ca06eee507cf2e4ff039519bfbb36a51904",
+    "P6": "62d6df63d9a0617e7f9f0030249b9c281e3772dfc2f1732ad80e2d03ac2d7222",
 }
 
 

@@ -39,6 +39,8 @@ def test_report_rows_carry_the_pinned_keys(two_agent_report):
     for key in ("mechanism_s", "stage1_s", "agent_qp_s", "baseline_stage1_s"):
         assert math.isfinite(row[key]) and row[key] > 0, key
     assert row["stage1_iterations"] >= 1 and row["peak_rss_mb"] > 0
+    # the baseline is compared on its own (sampled-only) problem, the mechanism plans between the samples
+    assert row["baseline_ratio"] == pytest.approx(row["baseline_stage1_s"] / row["stage1_sampled_s"])
     assert row["fallbacks"] == row["ipopt_fallbacks"] + row["elastic_qps"] >= 0
     # the quality guard beside the timing: the fast Stage 1 within 0.1 % of the Opti baseline or better
     assert row["stage1_objective_gap"] <= 1e-3
@@ -57,7 +59,15 @@ def test_cli_bench_writes_strict_json_and_prints_the_table(tmp_path, capsys):
     report = json.loads(text)
     (row,) = report["rows"]
     assert row["baseline_stage1_s"] is None and row["baseline_ratio"] is None  # skipped, not NaN
-    assert report["options"] == {"stage1_solver": "scp", "workers": 1}
+    assert report["options"] == {"workers": 1}  # no mechanism flag given: the planner's defaults
+
+
+def test_cli_bench_takes_the_mechanism_flags(tmp_path):
+    path = tmp_path / "bench.json"
+    argv = ["bench", "--agents", "2", "--repeats", "1", "--no-baseline", "--sampled-safety", "--json", str(path)]
+    assert cli.main([*argv, "--stage1-solver", "scp"]) == 0
+    report = json.loads(path.read_text())
+    assert report["options"] == {"inter_sample_safety": False, "stage1_solver": "scp", "workers": 1}
 
 
 def test_stage1_counts_read_fallbacks_and_elastic_qps_from_the_records():
