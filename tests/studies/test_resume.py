@@ -222,3 +222,19 @@ def test_a_corrupted_store_is_one_line_naming_the_file(tmp_path, reference_sweep
     lines = captured.err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("aam-vcg: error: "), captured.err
     assert str(store) in lines[0] and "Traceback" not in captured.err
+
+
+def test_a_store_of_the_sampled_only_default_is_refused_not_mixed(tmp_path, reference_sweep, capsys):
+    """Schema 1 stores were written while sampled-only safety was the default; their task keys do not
+    say so, so resuming one would mix the two semantics. It is refused with its schema named."""
+    from aam_vcg_env import cli
+
+    out = tmp_path / "sweep"
+    out.mkdir()
+    store = out / "store.sqlite"
+    store.write_bytes((reference_sweep / "store.sqlite").read_bytes())
+    with sqlite3.connect(store) as conn:
+        conn.execute("UPDATE meta SET value = '1' WHERE name = 'schema'")
+    assert cli.main(small_sweep_argv(out)) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and str(store) in err and "store schema 1" in err, err
