@@ -119,7 +119,10 @@ def test_learned_multipliers_move_under_p1_and_stay_near_one_under_p4(variant, l
     below 1: overstating costs more than understating there, so PPO's exploration noise tilts the
     mean down; the band is a factor 1/3 .. 2 around the truth. P6 is not in this test: its utility
     is flat in the report over wide ranges (truth is weakly dominant), so PPO drifts there."""
-    training = train(1500, seed=0, scenario="compact", n_agents=3, variant=variant, ppo=dict(PPO_DEFAULTS))
+    training = train(
+        1500, seed=0, scenario="compact", n_agents=3, variant=variant, ppo=dict(PPO_DEFAULTS),
+        mechanism_options={"inter_sample_safety": False},  # sampled-only, as measured: incentives, not safety
+    )  # fmt: skip
     obs, codec = observations(3)
     learned = learned_multipliers(training, obs, codec)
     print(variant, "learned multipliers", learned)

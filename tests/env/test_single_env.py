@@ -183,6 +183,9 @@ def test_ppo_runs_on_the_real_environment():
 #: 9 mechanism runs plus PPO's updates); at 256 steps the measured policy already put 0.99 of its
 #: mass on the side the README states, with the seed below
 PPO_STEPS = 512
+#: the learning tests plan with the paper's sampled-only safety: they pin incentives, not safety, their
+#: numbers were measured that way (README), and planning between the samples doubles every step's cost
+SAMPLED_SAFETY = {"inter_sample_safety": False}
 
 
 def learned_distribution(variant: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -193,8 +196,9 @@ def learned_distribution(variant: str) -> tuple[np.ndarray, np.ndarray, np.ndarr
     torch = pytest.importorskip("torch")
     torch.set_num_threads(1)
     env = SingleReportEnv(
-        learner=0, scenario="compact", n_agents=3, variant=variant, action_type="discrete", reward_mode="scaled"
-    )
+        learner=0, scenario="compact", n_agents=3, variant=variant, action_type="discrete", reward_mode="scaled",
+        mechanism_options=SAMPLED_SAFETY,
+    )  # fmt: skip
     model = sb3.PPO(
         "MlpPolicy", env, n_steps=64, batch_size=64, n_epochs=10, learning_rate=3e-3, seed=0, device="cpu", verbose=0
     )
