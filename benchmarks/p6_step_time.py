@@ -5,7 +5,7 @@ QPs only. This times the first step and then ``--repeats`` further steps with va
 (the misreporter's multiplier cycles through a grid, so the env's outcome cache never hits),
 for P6 and for P4 with the same options, and prints the medians and the ratio.
 
-    python benchmarks/p6_step_time.py --scenario paper-nominal --repeats 5 --stage1-orders guess
+    python benchmarks/p6_step_time.py --scenario paper-nominal --repeats 5 [--stage1-orders guess] [--sampled-safety]
 """
 
 from __future__ import annotations
@@ -45,11 +45,14 @@ def main() -> None:
     parser.add_argument("--agents", type=int, default=None)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--stage1-orders", default=None, help="guess, all or K (default: the planner's)")
+    parser.add_argument("--sampled-safety", action="store_true", help="the paper's sampled-only safety")
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
     problem = scenarios.get(args.scenario, **({"n_agents": args.agents} if args.agents else {}))
     options = {} if args.stage1_orders is None else {"stage1_orders": parse_orders(args.stage1_orders)}
+    if args.sampled_safety:
+        options["inter_sample_safety"] = False
     result = {"scenario": args.scenario, "n_agents": problem.n_agents, "options": options}
     for variant in ("P4", "P6"):
         first, later = step_times(problem, variant, args.repeats, **options)
