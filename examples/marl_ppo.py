@@ -33,6 +33,7 @@ from rich.table import Table
 
 import aam_vcg_env
 import planners
+from aam_vcg_env.cli.mechanism_flags import add_mechanism_flags, mechanism_options
 from aam_vcg_env.studies.exploitability import nash_conv
 from agents.marl import Curve, train
 
@@ -51,6 +52,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--out", default="results/marl", help="model, profile, curve (default results/marl)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--no-nashconv", action="store_true", help="skip the exploitability search at the end")
+    add_mechanism_flags(parser.add_argument_group("mechanism options (e.g. --sampled-safety)"))
     return parser.parse_args(argv)
 
 
@@ -91,6 +93,8 @@ def main(argv=None) -> None:
     console = Console()
     torch.set_num_threads(1)
     config = {"scenario": args.scenario, "n_agents": args.agents, "variant": args.variant}
+    if options := mechanism_options(args):
+        config["mechanism_options"] = options
     start = time.perf_counter()
     training = train(
         args.steps, independent=args.independent, seed=args.seed, copies=args.copies, workers=args.workers,

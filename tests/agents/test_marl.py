@@ -127,3 +127,18 @@ def test_learned_multipliers_move_under_p1_and_stay_near_one_under_p4(variant, l
     learned = learned_multipliers(training, obs, codec)
     print(variant, "learned multipliers", learned)
     assert np.all((learned >= low) & (learned <= high)), learned
+
+
+def test_marl_example_takes_the_mechanism_flags():
+    """``examples/marl_ppo.py --sampled-safety`` (how the README's MARL table is reproduced) reaches the env."""
+    import importlib.util
+    from pathlib import Path
+
+    from aam_vcg_env.cli.mechanism_flags import mechanism_options
+
+    path = Path(__file__).parents[2] / "examples" / "marl_ppo.py"
+    spec = importlib.util.spec_from_file_location("marl_ppo_example", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert mechanism_options(module.parse_args(["--sampled-safety"])) == {"inter_sample_safety": False}
+    assert mechanism_options(module.parse_args([])) == {}
