@@ -24,11 +24,13 @@ def growth_exponent(n: np.ndarray, seconds: np.ndarray) -> float:
     return float(np.polyfit(np.log(n), np.log(seconds), 1)[0])
 
 
-def load_rows(paths: list[Path]) -> list[dict]:
+def load_rows(paths: list[Path], variant: str = "P4") -> list[dict]:
+    """The ``variant`` rows (rows of older files without a variant are P4's), one per N."""
     rows = {}
     for path in paths:
         for row in json.loads(path.read_text())["rows"]:
-            rows[row["n_agents"]] = row  # a later file wins for the same N
+            if row.get("variant", "P4") == variant:
+                rows[row["n_agents"]] = row  # a later file wins for the same N
     return [rows[n] for n in sorted(rows)]
 
 
@@ -36,11 +38,13 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("json", nargs="+", type=Path)
     parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--variant", default="P4", help="the variant's rows (default P4)")
     args = parser.parse_args(argv)
-    rows = load_rows(args.json)
+    rows = load_rows(args.json, args.variant)
     n = np.array([r["n_agents"] for r in rows], dtype=float)
     fig, ax = plt.subplots(figsize=(6, 4))
-    for key, label in (("mechanism_s", "P4 mechanism with transfers"), ("stage1_s", "Stage 1 (allocation)")):
+    curves = (("mechanism_s", f"{args.variant} mechanism with transfers"), ("stage1_s", "Stage 1 (allocation)"))
+    for key, label in curves:
         t = np.array([r[key] for r in rows], dtype=float)
         ax.loglog(n, t, "o-", label=f"{label}: ~N^{growth_exponent(n, t):.1f}")
         print(f"{key}: growth exponent {growth_exponent(n, t):.2f}")
