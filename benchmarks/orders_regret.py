@@ -4,7 +4,7 @@ For each draw (``studies.tasks.montecarlo_case(seed)``: the scenario and its mis
 ``lambda = 100``) and each configuration, the misreporter's ``Delta u = u(truth) - u(lie)``, the
 social valuations' difference ``delta_V = V(truth) - V(lie)`` and the wall time of the two runs.
 
-    python benchmarks/orders_regret.py --seeds 0,1,2,3,4 --json benchmarks/results/orders-regret.json
+    python benchmarks/orders_regret.py --seeds 0,1,2,3,4 --json benchmarks/results/orders-regret-2026-12-16.json
 """
 
 from __future__ import annotations

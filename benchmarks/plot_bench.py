@@ -1,8 +1,8 @@
 """Plot mechanism and Stage-1 time against N from ``aam-vcg bench`` JSON files, with the fitted
 growth exponent ``b`` of ``time = a N^b`` (least squares in log-log).
 
-    python benchmarks/plot_bench.py benchmarks/results/bench-2026-12-16-scp-w1.json [...] \\
-        --out benchmarks/results/bench-2026-12-16-time-vs-n.png
+    python benchmarks/plot_bench.py benchmarks/results/bench-2026-12-16-inter-default.json [...] \\
+        [--variant P4] --out benchmarks/results/bench-2026-12-16-time-vs-n.png
 """
 
 from __future__ import annotations
@@ -45,7 +45,9 @@ def main(argv: list[str] | None = None) -> int:
     fig, ax = plt.subplots(figsize=(6, 4))
     curves = (("mechanism_s", f"{args.variant} mechanism with transfers"), ("stage1_s", "Stage 1 (allocation)"))
     for key, label in curves:
-        t = np.array([r[key] for r in rows], dtype=float)
+        t = np.array([r[key] if r[key] is not None else np.nan for r in rows], dtype=float)
+        if not np.all(np.isfinite(t)):  # e.g. P6 has no Stage 1 on the reports
+            continue
         ax.loglog(n, t, "o-", label=f"{label}: ~N^{growth_exponent(n, t):.1f}")
         print(f"{key}: growth exponent {growth_exponent(n, t):.2f}")
     base = [(r["n_agents"], r["baseline_stage1_s"]) for r in rows if r.get("baseline_stage1_s")]
