@@ -94,19 +94,26 @@ def _segment_closest(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return a + t[..., None] * d
 
 
-def hull_closest_point(ctrl: np.ndarray) -> np.ndarray:
-    """The point of the triangle ``hull(Q0, Q1, Q2)`` closest to the origin, ``ctrl (..., 3, 2)``
-    (zero when the origin is inside). Its direction ``n`` maximizes ``min_m n'Q^m`` over unit
-    vectors, and that maximum is :func:`hull_distance`: the best single separating direction."""
+def _hull_candidates(ctrl: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(edges, norms, inside)``: each edge's point closest to the origin ``(..., 3, 2)``, their
+    norms ``(..., 3)`` and whether the origin lies inside the triangle ``hull(Q0, Q1, Q2)``."""
     with np.errstate(over="ignore", invalid="ignore"):
         q0, q1, q2 = ctrl[..., 0, :], ctrl[..., 1, :], ctrl[..., 2, :]
         edges = np.stack([_segment_closest(q0, q1), _segment_closest(q1, q2), _segment_closest(q2, q0)], axis=-2)
         norms = np.linalg.norm(edges, axis=-1)
-        best = np.take_along_axis(edges, np.argmin(norms, axis=-1)[..., None, None], axis=-2)[..., 0, :]
         c0, c1, c2 = _cross(q1 - q0, -q0), _cross(q2 - q1, -q1), _cross(q0 - q2, -q2)
         same_side = ((c0 >= 0) & (c1 >= 0) & (c2 >= 0)) | ((c0 <= 0) & (c1 <= 0) & (c2 <= 0))
         inside = same_side & (_cross(q1 - q0, q2 - q0) != 0)
-        return np.where(inside[..., None], 0.0, best)
+    return edges, norms, inside
+
+
+def hull_closest_point(ctrl: np.ndarray) -> np.ndarray:
+    """The point of the triangle ``hull(Q0, Q1, Q2)`` closest to the origin, ``ctrl (..., 3, 2)``
+    (zero when the origin is inside). Its direction ``n`` maximizes ``min_m n'Q^m`` over unit
+    vectors, and that maximum is :func:`hull_distance`: the best single separating direction."""
+    edges, norms, inside = _hull_candidates(ctrl)
+    best = np.take_along_axis(edges, np.argmin(norms, axis=-1)[..., None, None], axis=-2)[..., 0, :]
+    return np.where(inside[..., None], 0.0, best)
 
 
 def separating_direction(ctrl: np.ndarray) -> np.ndarray:
@@ -118,14 +125,12 @@ def separating_direction(ctrl: np.ndarray) -> np.ndarray:
     (the closest point's, by the separating-hyperplane theorem), not the smallest norm: two
     points whose norms tie in floating point can differ in direction (e.g. a vertex ``(1e-8, 1)``
     and an edge point ``(0, 1)``), and only the objective tells them apart."""
+    edges, norms, inside = _hull_candidates(ctrl)
     with np.errstate(over="ignore", invalid="ignore"):
-        q0, q1, q2 = ctrl[..., 0, :], ctrl[..., 1, :], ctrl[..., 2, :]
-        edges = np.stack([_segment_closest(q0, q1), _segment_closest(q1, q2), _segment_closest(q2, q0)], axis=-2)
-        lengths = np.linalg.norm(edges, axis=-1, keepdims=True)
-        units = edges / np.where(lengths > 0, lengths, 1.0)
+        units = edges / np.where(norms > 0, norms, 1.0)[..., None]
         scores = np.einsum("...md,...ed->...em", ctrl, units).min(axis=-1)  # min_m n_e'Q^m per edge e
         best = np.take_along_axis(units, np.argmax(scores, axis=-1)[..., None, None], axis=-2)[..., 0, :]
-    separates = np.linalg.norm(hull_closest_point(ctrl), axis=-1, keepdims=True) > 0
+    separates = (~inside & (norms.min(axis=-1) > 0))[..., None]  # the hull's closest point is not 0
     mid = (ctrl[..., 0, :] + 2 * ctrl[..., 1, :] + ctrl[..., 2, :]) / 4
     mid_length = np.linalg.norm(mid, axis=-1, keepdims=True)
     fallback = mid / np.where(mid_length > 0, mid_length, 1.0)
