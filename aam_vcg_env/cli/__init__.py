@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 import planners
-from aam_vcg_env.cli.mechanism_flags import add_mechanism_flags, mechanism_options, parse_orders  # noqa: F401
+from aam_vcg_env.cli.mechanism_flags import add_mechanism_flags, mechanism_options, parse_orders, parse_variants  # noqa: F401
 from aam_vcg_env.rendering.tables import outcome_summary, outcome_table
 from planners import scenarios
 
@@ -91,10 +91,7 @@ def _bench(args: argparse.Namespace) -> int:
         raise planners.ValidationError("agents", f"need at least 2 agents per row, got {agents}")
     if args.repeats < 1:
         raise planners.ValidationError("repeats", f"must be >= 1, got {args.repeats}")
-    variants = [v for v in args.variants.split(",") if v]
-    if not variants or any(v not in planners.VARIANTS for v in variants):
-        expected = f"expected a comma list of {planners.VARIANTS}"
-        raise planners.ValidationError("variants", f"{expected}, got {args.variants!r}")
+    variants = parse_variants(args.variants)
     options = {**mechanism_options(args), "workers": args.workers}
     report = run_benchmark(
         agents, args.repeats, baseline=not args.no_baseline, options=options,

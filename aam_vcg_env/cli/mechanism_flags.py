@@ -16,7 +16,7 @@ from dataclasses import fields
 from typing import Any
 
 import planners
-from planners.options import MechanismOptions, choices
+from planners.options import MechanismOptions, check_variants, choices
 
 _DEFAULTS = {f.name: f.default for f in fields(MechanismOptions)}
 
@@ -32,6 +32,11 @@ def parse_orders(text: str) -> str | int:
         raise planners.ValidationError(
             "stage1_orders", f'expected "guess", "all" or an integer, got {text!r}'
         ) from None
+
+
+def parse_variants(text: str) -> list[str]:
+    """``--variants``: a comma list such as ``P1,P4`` (case and spaces ignored, repeats dropped)."""
+    return check_variants(v.strip().upper() for v in text.split(",") if v.strip())
 
 
 #: option fields that are not a choice: ``field -> (how the flag's text is read, help)``

@@ -12,15 +12,10 @@ import sys
 from pathlib import Path
 
 import planners
-from aam_vcg_env.cli.mechanism_flags import add_mechanism_flags, mechanism_options
+from aam_vcg_env.cli.mechanism_flags import add_mechanism_flags, mechanism_options, parse_variants
 from aam_vcg_env.studies.common import StudySettings, comma_numbers
-from planners.options import check_variants
 
 DEFAULT_RESULTS = Path("results")
-
-
-def _variants(text: str) -> list[str]:
-    return check_variants(v.strip().upper() for v in text.split(",") if v.strip())
 
 
 def _settings(args: argparse.Namespace, study: str) -> StudySettings:
@@ -59,7 +54,7 @@ def _sweep(args: argparse.Namespace) -> int:
         scenario=args.scenario,
         n_agents=args.agents,
         seed=args.seed,
-        variants=_variants(args.variants),
+        variants=parse_variants(args.variants),
         agent=args.agent,
         multipliers=args.multipliers,
         others=comma_numbers(args.others, "others") if args.others else None,
@@ -75,7 +70,7 @@ def _montecarlo(args: argparse.Namespace) -> int:
         _settings(args, "montecarlo"),
         runs=args.runs,
         seed=args.seed,
-        variants=_variants(args.variants),
+        variants=parse_variants(args.variants),
         n_agents=args.agents,
         misreport=args.misreport,
         snapshot_run=None if args.no_snapshot else args.snapshot_run,
@@ -96,7 +91,7 @@ def _probe(args: argparse.Namespace) -> int:
         seed=args.seed,
         scenario=args.scenario,
         n_agents=args.agents,
-        variants=_variants(args.variants),
+        variants=parse_variants(args.variants),
         multiplier_range=multiplier_range,
         grid_size=args.grid,
         refine=not args.no_refine,
