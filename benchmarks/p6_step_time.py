@@ -6,6 +6,8 @@ QPs only. This times the first step and then ``--repeats`` further steps with va
 for P6 and for P4 with the same options, and prints the medians and the ratio.
 
     python benchmarks/p6_step_time.py --scenario paper-nominal --repeats 5 [--stage1-orders guess] [--sampled-safety]
+
+(any mechanism flag of ``aam-vcg run`` is accepted).
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import time
 
 import planners
 from aam_vcg_env import scenarios
-from aam_vcg_env.cli import parse_orders
+from aam_vcg_env.cli.mechanism_flags import add_mechanism_flags, mechanism_options
 
 GRID = (1.0, 100.0, 0.3, 3.0, 10.0, 0.1, 30.0, 0.5)
 
@@ -44,15 +46,12 @@ def main() -> None:
     parser.add_argument("--scenario", default="paper-nominal")
     parser.add_argument("--agents", type=int, default=None)
     parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--stage1-orders", default=None, help="guess, all or K (default: the planner's)")
-    parser.add_argument("--sampled-safety", action="store_true", help="the paper's sampled-only safety")
     parser.add_argument("--json", default=None)
+    add_mechanism_flags(parser.add_argument_group("mechanism options (default: the planner's)"))
     args = parser.parse_args()
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
     problem = scenarios.get(args.scenario, **({"n_agents": args.agents} if args.agents else {}))
-    options = {} if args.stage1_orders is None else {"stage1_orders": parse_orders(args.stage1_orders)}
-    if args.sampled_safety:
-        options["inter_sample_safety"] = False
+    options = mechanism_options(args)
     result = {"scenario": args.scenario, "n_agents": problem.n_agents, "options": options}
     for variant in ("P4", "P6"):
         first, later = step_times(problem, variant, args.repeats, **options)
