@@ -129,8 +129,10 @@ def bench_agents(
     stage1_solver = options.get("stage1_solver", planners.MechanismOptions().stage1_solver)
     baseline_s, sampled_s, gap = float("nan"), float("nan"), float("nan")
     if baseline and variant != "P6":
-        # the baseline's problem: the paper's sampled-only rows (the second solve is timed, built solvers)
-        stage1 = [solve_stage1(problem, weights, cache, solver=stage1_solver) for _ in range(2)][-1]
+        # the baseline's problem: the paper's sampled-only rows; the first solve builds that solver,
+        # the second is timed (as the mechanism runs are, with built solvers)
+        solve_stage1(problem, weights, cache, solver=stage1_solver)
+        stage1 = solve_stage1(problem, weights, cache, solver=stage1_solver)
         sampled_s = stage1.record.seconds
         reference = solve_stage1_opti(problem, weights)
         baseline_s = reference.record.seconds
