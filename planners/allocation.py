@@ -82,7 +82,8 @@ def solve_stage1(
     return cache.central(shape).solve(problem, weights, start)
 
 
-def _corridor_qp(problem: Problem, cache: SolverCache, backend: str, options: MechanismOptions, fixed: bool):
+def corridor_solver(problem: Problem, cache: SolverCache, backend: str, options: MechanismOptions, fixed: bool):
+    """The agent-level corridor QP of ``problem``'s shape from ``cache`` (``fixed``: ``mu`` a parameter)."""
     dims = (problem.horizon, problem.n_agents - 1, len(problem.obstacles), problem.dynamics.dt, backend)
     return cache.corridor(CorridorShape(*dims, options.inter_sample_safety, options.qp_max_iter, fixed))
 
@@ -125,7 +126,7 @@ def claim_mixing(
         others = [b for b in range(n) if b != a]
         plan = with_ipopt_fallback(
             options.qp_backend,
-            lambda backend, a=a, others=others: _corridor_qp(problem, cache, backend, options, False).solve(
+            lambda backend, a=a, others=others: corridor_solver(problem, cache, backend, options, False).solve(
                 "stage2",
                 problem.agents[a],
                 problem.dynamics,
@@ -173,7 +174,7 @@ def solve_in_corridors(
         split = mixing[a, others]
         plan = with_ipopt_fallback(
             options.qp_backend,
-            lambda backend, a=a, split=split: _corridor_qp(problem, cache, backend, options, True).solve(
+            lambda backend, a=a, split=split: corridor_solver(problem, cache, backend, options, True).solve(
                 stage,
                 problem.agents[a],
                 problem.dynamics,
@@ -265,6 +266,7 @@ def merged(chosen: Allocation, runs: Sequence[Allocation], message: str) -> Allo
         records=tuple(record for run in runs for record in run.records),
         timings=timings,
         candidates=sum(run.candidates for run in runs),
+        pruned=sum(run.pruned for run in runs),
     )
 
 

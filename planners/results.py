@@ -87,6 +87,7 @@ class Allocation:
     timings: dict = field(default_factory=dict)
     stage1_order: tuple[int, ...] | None = None  # the winning candidate's passing order (None: documented guess)
     candidates: int = 1  # how many candidate starts were run
+    pruned: int = 0  # P6: candidate joint QPs not solved because their lower bound could not win
 
     @property
     def ok(self) -> bool:

@@ -19,6 +19,19 @@
    so ``t_i >= 0`` up to the QP tolerance.
 4. *Execution* as in section 3, in the winning corridors with the true types.
 
+*Pruning* (a computation shortcut, not a change of the rule). Before any joint QP, every
+candidate gets a lower bound on its optimum, ``sum_a min J_a(theta~_a)`` with each agent alone in
+the widest corridor any split gives it (``mu_ab`` at its upper bound ``1 - r_c/d``): the joint
+problem's feasible set, seen from agent ``a``, lies inside that one, so the bound is below the
+joint optimum (:func:`relaxed_cost_bound`). The candidates are solved in the order of their
+bounds, and a candidate whose bound is above the best reported social cost found so far by more
+than :data:`PRUNE_MARGIN` cannot win and is not solved. The winner is the one the full
+enumeration picks (lowest cost, ties to the earlier candidate), bit for bit. The single-agent
+bound QPs depend on the report only through the direction of each agent's weights
+(``J_a(s theta) = s J_a(theta)``), so they are kept per candidate and direction: with scalar
+multipliers they are solved once per scenario. On ``paper-nominal`` the bounds are within 2e-4
+of the joint optima, and nearly every losing candidate is pruned.
+
 Why truth is dominant: agent ``i``'s value for a corridor is ``-min J_i(theta_i)`` over it; the
 allocation maximizes the sum of the reported values over a report-independent range (each
 candidate is a convex QP solved to tolerance, the candidates are enumerated) and the pivot ignores
@@ -36,12 +49,13 @@ from __future__ import annotations
 import hashlib
 import json
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from planners.allocation import (
     Weights,
+    corridor_solver,
     costs_of,
     final_resolve_failure,
     inter_sample_failure,
@@ -49,7 +63,9 @@ from planners.allocation import (
     solve_in_corridors,
     solve_joint_qp,
     solve_stage1,
+    with_ipopt_fallback,
 )
+from planners.corridor_qp import CorridorData
 from planners.halfspaces import Halfspaces, build_halfspaces
 from planners.initial_guess import initial_guess
 from planners.options import MechanismOptions
@@ -60,14 +76,24 @@ from planners.serialization import problem_to_dict
 from planners.solver_cache import SolverCache
 from planners.status import Status
 
+#: a candidate whose lower bound exceeds the best reported social cost so far by more than this
+#: (relative) is not solved; far above the QP tolerance (1e-9) and the tie-break's shift (2.5e-7)
+PRUNE_MARGIN = 1e-6
+#: single-agent bounds kept per candidate (agent, weight direction) before the store is emptied
+_BOUNDS_KEPT = 512
+
 
 @dataclass(frozen=True, eq=False)
 class ReferenceCandidate:
-    """One element of the range: the reference trajectories of ``order`` and their corridors."""
+    """One element of the range: the reference trajectories of ``order`` and their corridors.
+
+    ``bounds`` keeps :func:`agent_cost_bound`'s single-agent minima per (agent, weight direction).
+    """
 
     order: Order | None
     nominal: TrajectorySet
     halfspaces: Halfspaces
+    bounds: dict = field(default_factory=dict, repr=False)
 
     def without(self, agent: int) -> ReferenceCandidate:
         return ReferenceCandidate(self.order, self.nominal.without(agent), self.halfspaces.without(agent))
@@ -81,9 +107,13 @@ class ReferenceRange:
     records: tuple[SolveRecord, ...]
     dropped: tuple[str, ...]  # why each left-out order was left out
     seconds: float
+    reduced: dict = field(default_factory=dict, repr=False)  # agent -> the range without it
 
     def without(self, agent: int) -> ReferenceRange:
-        return replace(self, candidates=tuple(c.without(agent) for c in self.candidates))
+        """The range of the pivot problem of ``agent`` (kept, so its candidates keep their bounds)."""
+        if agent not in self.reduced:
+            self.reduced[agent] = replace(self, candidates=tuple(c.without(agent) for c in self.candidates), reduced={})
+        return self.reduced[agent]
 
 
 def range_key(problem: Problem, options: MechanismOptions) -> str:
@@ -142,6 +172,50 @@ def build_reference_range(problem: Problem, options: MechanismOptions, cache: So
     return ReferenceRange(kept, tuple(records), tuple(dropped), time.perf_counter() - started)
 
 
+def agent_cost_bound(
+    problem: Problem,
+    weights: Weights,
+    candidate: ReferenceCandidate,
+    agent: int,
+    options: MechanismOptions,
+    cache: SolverCache,
+) -> float:
+    """``min J_a(theta~_a)`` for ``agent`` alone in candidate's widest corridor (every ``mu_ab`` at
+    its upper bound), a lower bound on its cost in any allocation of the candidate; ``-inf`` when
+    the QP fails. Kept per weight direction and scaled: ``min J_a(s theta) = s min J_a(theta)``."""
+    Q, Qf, R = weights[agent]
+    scale = float(np.sum(Q) + np.sum(Qf) + np.sum(R))
+    key = (agent, np.round(np.concatenate([np.ravel(m) for m in (Q, Qf, R)]) / scale, 12).tobytes())
+    if key not in candidate.bounds:
+        if len(candidate.bounds) >= _BOUNDS_KEPT:
+            candidate.bounds.clear()
+        hs, others = candidate.halfspaces, [b for b in range(problem.n_agents) if b != agent]
+        widest = hs.mixing_bounds(options.bounded_mixing)[1][agent, others]
+        plan = with_ipopt_fallback(
+            options.qp_backend,
+            lambda backend: corridor_solver(problem, cache, backend, options, True).solve(
+                "bound",
+                problem.agents[agent],
+                problem.dynamics,
+                weights[agent],
+                CorridorData.for_agent(hs, agent),
+                widest,
+                widest,
+                candidate.nominal.states[agent],
+                candidate.nominal.controls[agent],
+            ),
+        )
+        candidate.bounds[key] = plan.cost / scale if plan.record.success else -np.inf
+    return scale * candidate.bounds[key]
+
+
+def relaxed_cost_bound(
+    problem: Problem, weights: Weights, candidate: ReferenceCandidate, options: MechanismOptions, cache: SolverCache
+) -> float:
+    """A lower bound on the candidate's joint optimum: ``sum_a`` :func:`agent_cost_bound`."""
+    return sum(agent_cost_bound(problem, weights, candidate, a, options, cache) for a in range(problem.n_agents))
+
+
 def allocate_in_range(
     problem: Problem,
     weights: Weights,
@@ -156,9 +230,14 @@ def allocate_in_range(
     and the range without agent ``i``). With ``resolve`` the agents re-solve in the winning
     corridors with ``mu*`` fixed: the joint QP is accurate to its tolerance on the *sum* of the
     costs, the re-solve gives each agent's own cost to that tolerance (a low-weight agent beside a
-    x100 report needs it). A pivot needs only the sum and skips it (``resolve=False``). The
-    central calls are counted per candidate joint QP plus the re-solve; the reference solves are
-    scenario data and are not counted.
+    x100 report needs it). A pivot needs only the sum and skips it (``resolve=False``).
+
+    The candidates are solved in the order of :func:`relaxed_cost_bound`; one whose bound is
+    above the best cost so far by more than :data:`PRUNE_MARGIN` is not solved (it cannot win), and
+    the winner is compared on ``(cost, candidate index)``, so it is the full enumeration's. The
+    central calls are counted per candidate joint QP plus the re-solve, as the rule defines them
+    (``pruned`` says how many of those joint QPs the bounds made unnecessary); the reference
+    solves are scenario data and are not counted.
     """
     n, K = problem.n_agents, len(reference.candidates)
     calls = K + 1 if resolve else K
@@ -168,22 +247,29 @@ def allocate_in_range(
         return Allocation(Status.STAGE1_FAILED, message, None, np.full(n, np.nan), central_calls=calls, candidates=0)
 
     started = time.perf_counter()
-    records, best, best_cost, failures = [], None, np.inf, []
-    for candidate in reference.candidates:
+    bounds = [relaxed_cost_bound(problem, weights, c, options, cache) for c in reference.candidates]
+    timings["bounds"] = time.perf_counter() - started
+    started = time.perf_counter()
+    records, best, best_key, failures, pruned = [], None, (np.inf, K), [], 0
+    for k in sorted(range(K), key=lambda k: (bounds[k], k)):
+        if bounds[k] > best_key[0] * (1.0 + PRUNE_MARGIN):
+            pruned += 1  # its optimum is at least its bound: it cannot win
+            continue
+        candidate = reference.candidates[k]
         joint = solve_joint_qp(problem, weights, candidate.halfspaces, candidate.nominal, options, cache)
         records.append(joint.record)
         if not joint.record.success:
             failures.append(f"order {candidate.order}: joint QP {joint.record.return_status}")
             continue
         costs = costs_of(problem, weights, joint.trajectories)
-        if costs.sum() < best_cost:  # strict: ties go to the earlier candidate
-            best, best_cost = (candidate, joint, costs), float(costs.sum())
+        if (float(costs.sum()), k) < best_key:  # ties go to the earlier candidate
+            best, best_key = (candidate, joint, costs), (float(costs.sum()), k)
     timings["stage2"] = time.perf_counter() - started
     if best is None:
         message = "every P6 joint corridor QP failed (" + "; ".join(failures) + ")"
         return Allocation(
             Status.CORRIDOR_FAILED, message, None, np.full(n, np.nan), central_calls=calls,
-            records=tuple(records), timings=timings, candidates=K,
+            records=tuple(records), timings=timings, candidates=K, pruned=pruned,
         )  # fmt: skip
     candidate, joint, reported = best
     final, final_records = joint.trajectories, []
@@ -203,6 +289,7 @@ def allocate_in_range(
         timings=timings,
         stage1_order=candidate.order,
         candidates=K,
+        pruned=pruned,
     )
     if message := final_resolve_failure(final_records):
         return Allocation(Status.FINAL_INFEASIBLE, message, None, np.full(n, np.nan), **parts)
