@@ -18,7 +18,7 @@ pipeline that chains them are one unit; split, the pipeline would import each pi
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 
 import numpy as np
@@ -279,6 +279,7 @@ def allocate(
     cache: SolverCache,
     guess: TrajectorySet | None = None,
     orders: Sequence[Order | None] | None = None,
+    start_of: Callable[[Order | None], TrajectorySet] | None = None,
 ) -> Allocation:
     """Run the allocation pipeline of ``variant`` for reported ``weights`` from every candidate
     passing order and keep the best (section 3b of DESIGN).
@@ -289,15 +290,19 @@ def allocate(
     ``sum_i J_i(y*, theta~_i)`` wins, ties to the earlier candidate: that is the quantity the
     transfers and the incentive argument are about, and the corridor QPs after Stage 1 cost little
     beside it (a lower Stage-1 objective did not always give a lower final cost when measured).
-    With a ``guess`` (``loo_guess="allocation"``) the pipeline runs once from it.
+    With a ``guess`` (``loo_guess="allocation"``) the pipeline runs once from it. ``start_of(order)``
+    is Stage 1's start for each order (default: the order's documented guess; a leave-one-out run
+    with ``loo_guess="reference"`` passes :func:`planners.reference_starts.reference_start`).
     """
     if guess is not None:
         return allocate_from(problem, weights, variant, options, cache, guess)
     candidates = tuple(orders) if orders is not None else candidate_orders(problem, options.stage1_orders)
-    runs = [
-        allocate_from(problem, weights, variant, options, cache, TrajectorySet(*initial_guess(problem, order)), order)
-        for order in candidates
-    ]
+    if start_of is None:
+
+        def start_of(order: Order | None) -> TrajectorySet:
+            return TrajectorySet(*initial_guess(problem, order))
+
+    runs = [allocate_from(problem, weights, variant, options, cache, start_of(order), order) for order in candidates]
     ok = [run for run in runs if run.ok]
     best = min(ok, key=lambda run: float(np.sum(run.reported_cost))) if ok else runs[0]  # min keeps the first tie
     if len(runs) == 1:

@@ -18,7 +18,7 @@ from planners.passing_orders import check_orders_setting
 
 Variant = Literal["P1", "P2", "P3", "P4", "P5", "P6"]
 PivotMode = Literal["pipeline", "best"]
-LooGuess = Literal["cold", "allocation"]
+LooGuess = Literal["cold", "allocation", "reference"]
 QpBackend = Literal["piqp", "ipopt"]
 Stage1Solver = Literal["ipopt", "scp"]
 
@@ -61,7 +61,11 @@ class MechanismOptions:
         loo_guess: initial guess of leave-one-out Stage 1: ``"cold"`` (the documented guess of
             the reduced problem; the pivot then depends on the others' reports only, as VCG
             needs) or ``"allocation"`` (``y*`` without agent ``i``: faster, fewer bad local optima,
-            but the pivot may then depend on agent ``i``'s own report).
+            but the pivot may then depend on agent ``i``'s own report) or ``"reference"`` (the
+            reduced problem's Stage 1 with the public reference types, solved once per scenario,
+            :mod:`planners.reference_starts`: report-independent like ``"cold"``, fewer SCP
+            iterations once a scenario has been run; its pivots can end in other local optima
+            than the cold ones, lower ones where measured).
         qp_backend: ``"piqp"`` (default) or ``"ipopt"`` for every corridor QP.
         tie_break: weight of the Stage-2 / P5 tie-break relative to the scaled cost.
         stage1_solver: ``"scp"`` (default: sequential convex QPs with tangent halfspaces,

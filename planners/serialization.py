@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 from collections.abc import Mapping
 from typing import Any
@@ -10,6 +12,15 @@ import numpy as np
 
 from planners.errors import ValidationError
 from planners.problem import AgentSpec, Dynamics, Obstacle, Problem
+
+
+def scenario_digest(problem: Problem, **extra: Any) -> str:
+    """SHA-256 of the scenario's data (not its name) and ``extra`` (JSON-ready): the key of what
+    depends on the scenario alone (P6's range, the leave-one-out reference starts)."""
+    scenario = problem_to_dict(problem)
+    scenario.pop("name")
+    text = json.dumps({"scenario": scenario, **extra}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def problem_to_dict(problem: Problem) -> dict[str, Any]:

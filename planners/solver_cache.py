@@ -14,15 +14,19 @@ from planners.stage1_scp import CentralSCP
 
 #: scenarios whose P6 reference range a cache keeps (least recently used dropped first)
 REFERENCE_RANGES = 32
+#: leave-one-out reference starts a cache keeps (one per scenario, agent and candidate order)
+REFERENCE_STARTS = 256
 
 
 class SolverCache:
-    """Holds one built solver per shape, and P6's reference ranges per scenario. Solvers keep no
-    state between calls (every call passes its own initial guess) and a range depends on the
-    scenario alone, so sharing a cache never changes a result."""
+    """Holds one built solver per shape, P6's reference ranges and the leave-one-out reference
+    starts per scenario. Solvers keep no state between calls (every call passes its own initial
+    guess) and a range or start depends on the scenario alone, so sharing a cache never changes a
+    result."""
 
     def __init__(self) -> None:
         self._ranges: LRUCache = LRUCache(maxsize=REFERENCE_RANGES)
+        self._starts: LRUCache = LRUCache(maxsize=REFERENCE_STARTS)
         self._central: dict[CentralShape, CentralNLP] = {}
         self._central_scp: dict[CentralShape, CentralSCP] = {}
         self._corridor: dict[CorridorShape, CorridorQP] = {}
@@ -54,6 +58,13 @@ class SolverCache:
         if key not in self._ranges:
             self._ranges[key] = build()
         return self._ranges[key]
+
+    def reference_start(self, key: str, build: Callable[[], Any]) -> Any:
+        """The leave-one-out reference start stored under ``key``
+        (:func:`planners.reference_starts.start_key`), built by ``build()`` on a miss."""
+        if key not in self._starts:
+            self._starts[key] = build()
+        return self._starts[key]
 
     def __len__(self) -> int:
         return len(self._central) + len(self._central_scp) + len(self._corridor) + len(self._joint)

@@ -46,8 +46,6 @@ valuation can be below P4's when the reports are far from the reference.
 
 from __future__ import annotations
 
-import hashlib
-import json
 import time
 from dataclasses import dataclass, field, replace
 
@@ -72,7 +70,7 @@ from planners.options import MechanismOptions
 from planners.passing_orders import Order, candidate_orders, realized_order
 from planners.problem import Problem, reference_type
 from planners.results import Allocation, SolveRecord, TrajectorySet
-from planners.serialization import problem_to_dict
+from planners.serialization import scenario_digest
 from planners.solver_cache import SolverCache
 from planners.status import Status
 
@@ -118,16 +116,13 @@ class ReferenceRange:
 
 def range_key(problem: Problem, options: MechanismOptions) -> str:
     """What the range depends on: the scenario's data (not its name) and the Stage-1 options."""
-    scenario = problem_to_dict(problem)
-    scenario.pop("name")
     relevant = {
         "stage1_orders": options.stage1_orders,
         "stage1_solver": options.stage1_solver,
         "stage1_max_iter": options.stage1_max_iter,
         "inter_sample_safety": options.inter_sample_safety,
     }
-    text = json.dumps({"scenario": scenario, "options": relevant}, sort_keys=True)
-    return hashlib.sha256(text.encode()).hexdigest()
+    return scenario_digest(problem, options=relevant)
 
 
 def reference_range(problem: Problem, options: MechanismOptions, cache: SolverCache) -> ReferenceRange:

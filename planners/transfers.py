@@ -21,6 +21,7 @@ from planners.allocation import Weights, allocate, merged
 from planners.options import MechanismOptions
 from planners.passing_orders import candidate_orders, induced_orders, retry_orders
 from planners.problem import Problem
+from planners.reference_starts import reference_start
 from planners.results import Allocation, Transfers
 from planners.solver_cache import SolverCache, default_cache
 from planners.status import Status
@@ -44,8 +45,10 @@ def leave_one_out(
     With ``options.loo_guess == "allocation"`` Stage 1 starts from ``allocation`` without the agent.
     Otherwise it searches the orders the full problem's candidates induce on the others
     (:func:`planners.passing_orders.induced_orders`); if every one fails, it tries
-    :data:`planners.passing_orders.RETRY_ORDERS` further nearest orders before giving up. All of
-    them depend on the scenario only, so the pivot ignores ``agent``'s report.
+    :data:`planners.passing_orders.RETRY_ORDERS` further nearest orders before giving up. Each
+    order's start is its documented guess (``"cold"``) or the reduced problem's public-reference
+    Stage 1 from it (``"reference"``, :mod:`planners.reference_starts`). All of them depend on the
+    scenario only, so the pivot ignores ``agent``'s report.
     """
     loo_weights = [w for j, w in enumerate(weights) if j != agent]
     cache = cache if cache is not None else default_cache()
@@ -56,11 +59,17 @@ def leave_one_out(
     if options.loo_guess == "allocation":
         return allocate(reduced, loo_weights, variant, options, cache, guess=allocation.trajectories.without(agent))
     orders = induced_orders(candidate_orders(problem, options.stage1_orders), agent)
-    run = allocate(reduced, loo_weights, variant, options, cache, orders=orders)
+    start_of = None  # "cold": each order's documented guess
+    if options.loo_guess == "reference":  # the reduced problem's public-reference Stage 1 per order
+
+        def start_of(order):
+            return reference_start(reduced, order, options, cache)
+
+    run = allocate(reduced, loo_weights, variant, options, cache, orders=orders, start_of=start_of)
     retry = retry_orders(reduced, orders) if not run.ok else ()
     if not retry:
         return run
-    again = allocate(reduced, loo_weights, variant, options, cache, orders=retry)
+    again = allocate(reduced, loo_weights, variant, options, cache, orders=retry, start_of=start_of)
     message = f"{again.message}; after the induced orders failed ({run.message})" if not again.ok else again.message
     return merged(again, (run, again), message)
 
@@ -90,13 +99,13 @@ atexit.register(shutdown_pools)
 def submit_leave_one_out(problem: Problem, weights: Weights, variant: str, options: MechanismOptions):
     """Start the leave-one-out pipelines in worker processes before the allocation is computed.
 
-    With cold leave-one-out guesses they do not depend on the allocation, so the full pipeline
+    With cold or reference leave-one-out starts they do not depend on the allocation, so the full pipeline
     (in this process) and the ``N`` leave-one-out pipelines (in ``workers`` processes) overlap.
     Returns the futures, or None when they must run after the allocation (``workers == 1``,
     ``loo_guess == "allocation"``, a single agent, P1, which has no transfers, or P6, whose pivots
     are a few QPs on the range this process holds).
     """
-    if options.workers <= 1 or options.loo_guess != "cold" or problem.n_agents < 2 or variant in ("P1", "P6"):
+    if options.workers <= 1 or options.loo_guess == "allocation" or problem.n_agents < 2 or variant in ("P1", "P6"):
         return None
     pool = worker_pool(options.workers)
     # each worker process uses its own process-wide solver cache; results are identical
