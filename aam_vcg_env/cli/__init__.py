@@ -89,8 +89,8 @@ def _bench(args: argparse.Namespace) -> int:
     agents = parse_int_list(args.agents, "agents")
     if any(n < 2 for n in agents):
         raise planners.ValidationError("agents", f"need at least 2 agents per row, got {agents}")
-    if args.repeats < 1:
-        raise planners.ValidationError("repeats", f"must be >= 1, got {args.repeats}")
+    if args.repeats < 0:
+        raise planners.ValidationError("repeats", f"must be >= 0, got {args.repeats}")
     variants = parse_variants(args.variants)
     options = {**mechanism_options(args), "workers": args.workers}
     report = run_benchmark(
@@ -122,7 +122,13 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="time the mechanism per agent count next to a straightforward baseline")
     bench.add_argument("--variants", default="P4", help="variants timed, e.g. P4,P6 (default P4)")
     bench.add_argument("--agents", default="3,5", help="agent counts, e.g. 2,3,4,5,6,7,8,9,10 (default 3,5)")
-    bench.add_argument("--repeats", type=int, default=3, help="timed runs per agent count (median)")
+    bench.add_argument(
+        "--repeats",
+        type=int,
+        default=3,
+        help="timed runs per agent count after a first run that builds the solvers (median); "
+        "0: time the first run itself, builds included (large N)",
+    )
     bench.add_argument("--workers", type=int, default=1, help="processes for the leave-one-out pipelines")
     bench.add_argument("--no-baseline", action="store_true", help="skip the Opti baseline (slow for large N)")
     bench.add_argument("--json", default=None, help="write the benchmark JSON here")

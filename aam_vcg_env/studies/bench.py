@@ -7,8 +7,10 @@ misreports x100 as in the paper's nominal case, and for each variant asked for:
 - ``mechanism_s``: ``planners.run`` of the variant with transfers (for P4 all ``N^2 + 2N + 2``
   central calls and the execution), median over ``repeats`` runs with built solvers (the one-off
   build time is ``build_s``; for P6 it includes building the reference range, so ``mechanism_s``
-  is P6's time per step after the first step of a scenario); ``p4_ratio``: ``mechanism_s`` over
-  the P4 row's of the same ``N`` when P4 is benched too;
+  is P6's time per step after the first step of a scenario); with ``repeats = 0`` the first run
+  is the one timed, builds included, and ``build_s`` is ``nan`` (for large ``N``, where a second
+  run of the mechanism is too long); ``p4_ratio``: ``mechanism_s`` over the P4 row's of the same
+  ``N`` when P4 is benched too;
 - ``stage1_s`` / ``stage2_s`` / ``final_s`` / ``pivot_s`` / ``execution_s``: medians of the
   per-stage wall times of those runs;
 - ``agent_qp_s``: median of one agent-level execution QP;
@@ -117,7 +119,8 @@ def bench_agents(
     problem, lam = bench_problem(n_agents), bench_multipliers(n_agents)
     cache = planners.SolverCache()
     first = planners.run(problem, lam, variant, cache=cache, **options)  # builds every solver (and P6's range)
-    outcomes = [planners.run(problem, lam, variant, cache=cache, **options) for _ in range(repeats)]
+    # repeats = 0: the first run is the timed one (builds included)
+    outcomes = [planners.run(problem, lam, variant, cache=cache, **options) for _ in range(repeats)] or [first]
     timings = {key: _median([o.timings.get(key, np.nan) for o in outcomes]) for key in outcomes[0].timings}
     qp_seconds = [r.seconds for o in outcomes for r in o.solver_records if r.stage == "execution"]
     iterations, ipopt_fallbacks, elastic_qps = stage1_counts([r for o in outcomes for r in o.solver_records])
@@ -152,7 +155,7 @@ def bench_agents(
         baseline_stage1_s=baseline_s,
         stage1_sampled_s=sampled_s,
         stage1_objective_gap=float(gap),
-        build_s=max(first.timings["total_s"] - timings["total_s"], 0.0),
+        build_s=max(first.timings["total_s"] - timings["total_s"], 0.0) if repeats else float("nan"),
         stage1_iterations=iterations,
         fallbacks=ipopt_fallbacks + elastic_qps,
         ipopt_fallbacks=ipopt_fallbacks,

@@ -86,8 +86,8 @@ def test_a_failed_reference_solve_starts_cold(monkeypatch):
 
 def test_reference_starts_change_the_leave_one_out_start():
     """Not the cold runs under another name: the leave-one-out Stage 1 takes fewer SCP iterations
-    from the reference start on paper-nominal (41 against 49 measured, the allocation's 14 in both; 2.5x fewer at N = 5), at
-    another point."""
+    from the reference start on paper-nominal (41 against 49 measured, the allocation's 14 in
+    both; 2.5x fewer at N = 5), at another point."""
     problem = scenarios.get("paper-nominal")
     lam = scenarios.nominal_multipliers()
     cache = SolverCache()

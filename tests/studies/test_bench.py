@@ -101,8 +101,16 @@ def test_p6_rows_sit_beside_p4_with_the_ratio():
 
 @pytest.mark.parametrize(
     ("argv", "field"),
-    [(["--agents", "1"], "agents"), (["--repeats", "0"], "repeats"), (["--variants", "P4,P9"], "variants")],
+    [(["--agents", "1"], "agents"), (["--repeats", "-1"], "repeats"), (["--variants", "P4,P9"], "variants")],
 )
 def test_cli_bench_rejects_bad_sizes(argv, field, capsys):
     assert cli.main(["bench", *argv]) == 2
     assert field in capsys.readouterr().err
+
+
+def test_repeats_zero_times_the_first_run(tmp_path):
+    """``--repeats 0`` (large N): one run, the first, builds included; no build time apart."""
+    path = tmp_path / "bench.json"
+    assert cli.main(["bench", "--agents", "2", "--repeats", "0", "--no-baseline", "--json", str(path)]) == 0
+    (row,) = json.loads(path.read_text())["rows"]
+    assert row["build_s"] is None and row["mechanism_s"] > 0 and row["status"] == "ok"
