@@ -44,6 +44,7 @@ import numpy as np
 
 import planners
 from aam_vcg_env import scenarios
+from aam_vcg_env.studies.common import code_state
 from planners.allocation import solve_stage1
 from planners.problem import as_report_multipliers, reported_weights
 from planners.stage1_opti import solve_stage1_opti
@@ -188,7 +189,7 @@ def run_benchmark(
 ) -> dict:
     """The benchmark report: ``{"rows": [...], "machine", "date", "repetitions", "options", "variants"}``,
     one row per agent count and variant."""
-    rows = []
+    rows, code = [], code_state()
     for n in agents:
         for variant in variants:
             if progress is not None:
@@ -201,6 +202,7 @@ def run_benchmark(
             for r in rows
         ],
         "variants": list(variants),
+        "code": code,  # the checkout timed: its path, commit and whether it had local changes
         "machine": machine_info(),
         "date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
         "repetitions": repeats,

@@ -79,7 +79,7 @@ class StudyResult:
     manifest: dict[str, Any]
 
 
-def _git_state() -> dict[str, Any]:
+def code_state() -> dict[str, Any]:
     """The code this process imported: where ``planners`` was loaded from, the commit of that
     checkout and whether it had local changes, taken when the study starts (worker processes
     import the same tree). ``AAM_VCG_COMMIT`` names the commit of an exported tree without ``.git``."""
@@ -116,7 +116,7 @@ class Study:
             make_progress(settings.quiet),
         )
         self.started = time.monotonic()
-        self.code = _git_state()  # before any task runs: the tree the workers will import
+        self.code = code_state()  # before any task runs: the tree the workers will import
         self.tables: list[dict[str, Any]] = []
         self.figures: list[dict[str, Any]] = []
         self.data: list[str] = []

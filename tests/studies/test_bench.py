@@ -6,9 +6,11 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import pytest
 
+import planners
 from aam_vcg_env import cli
 from aam_vcg_env.studies.bench import PAPER_TABLE_I, report_json, run_benchmark, stage1_counts
 from planners.results import SolveRecord
@@ -112,5 +114,9 @@ def test_repeats_zero_times_the_first_run(tmp_path):
     """``--repeats 0`` (large N): one run, the first, builds included; no build time apart."""
     path = tmp_path / "bench.json"
     assert cli.main(["bench", "--agents", "2", "--repeats", "0", "--no-baseline", "--json", str(path)]) == 0
-    (row,) = json.loads(path.read_text())["rows"]
+    report = json.loads(path.read_text())
+    (row,) = report["rows"]
     assert row["build_s"] is None and row["mechanism_s"] > 0 and row["status"] == "ok"
+    # the checkout timed is named: the package's own tree, its commit when it is a git checkout
+    assert report["code"]["code_path"] == str(Path(planners.__file__).resolve().parents[1])
+    assert set(report["code"]) == {"code_path", "git_commit", "git_dirty"}
