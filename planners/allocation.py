@@ -23,7 +23,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from planners.corridor_qp import CorridorData, CorridorShape
+from planners.corridor_qp import PIQP_FLOOR, CorridorData, CorridorShape
 from planners.cost import trajectory_cost
 from planners.halfspaces import Halfspaces, build_halfspaces, nominal_margins, reconcile_mixing
 from planners.initial_guess import initial_guess
@@ -88,20 +88,33 @@ def corridor_solver(problem: Problem, cache: SolverCache, backend: str, options:
     return cache.corridor(CorridorShape(*dims, options.inter_sample_safety, options.qp_max_iter, fixed))
 
 
-def with_ipopt_fallback(backend: str, solve):
-    """``solve(backend)``; if that QP fails with a QP backend, once more with IPOPT.
+#: what a failed corridor QP is retried with, in order: PIQP with the regularization floor 1e-8
+#: (:data:`planners.corridor_qp.PIQP_FLOOR`), then IPOPT. The joint QP has that floor already and
+#: goes to IPOPT directly (:func:`solve_joint_qp`).
+QP_RETRIES = {"piqp": (PIQP_FLOOR, "ipopt"), "ipopt": ()}
+
+
+def with_fallbacks(backend: str, solve, retries: Sequence[str] | None = None):
+    """``solve(backend)``; while the QP fails, once more with each of ``retries`` (default
+    :data:`QP_RETRIES` of ``backend``).
 
     The QPs are convex and, with the bounded mixing, feasible by construction, so a PIQP failure
-    (e.g. its iteration limit) is numerical; IPOPT is slower but robust. The record then reads
-    ``ipopt after piqp (<piqp status>): <ipopt status>``.
+    (e.g. its iteration limit) is numerical: PIQP with a higher regularization floor, then IPOPT
+    (slower but robust). A retried record reads ``ipopt after piqp (<piqp status>): <ipopt
+    status>`` (each earlier attempt named with its status, the latest first), its seconds the sum.
     """
-    result = solve(backend)
-    if result.record.success or backend == "ipopt":
+    result, tried, seconds = solve(backend), [], 0.0
+    current = backend
+    for retry in QP_RETRIES[backend] if retries is None else retries:
+        if result.record.success:
+            break
+        tried.insert(0, f"{current} ({result.record.return_status})")
+        seconds += result.record.seconds
+        result, current = solve(retry), retry
+    if not tried:
         return result
-    retry = solve("ipopt")
-    status = f"ipopt after {backend} ({result.record.return_status}): {retry.record.return_status}"
-    seconds = retry.record.seconds + result.record.seconds
-    return replace(retry, record=replace(retry.record, return_status=status, seconds=seconds))
+    status = f"{current} after {' after '.join(tried)}: {result.record.return_status}"
+    return replace(result, record=replace(result.record, return_status=status, seconds=seconds + result.record.seconds))
 
 
 def claim_mixing(
@@ -124,7 +137,7 @@ def claim_mixing(
     records = []
     for a in range(n):
         others = [b for b in range(n) if b != a]
-        plan = with_ipopt_fallback(
+        plan = with_fallbacks(
             options.qp_backend,
             lambda backend, a=a, others=others: corridor_solver(problem, cache, backend, options, False).solve(
                 "stage2",
@@ -172,7 +185,7 @@ def solve_in_corridors(
     for a in range(n):
         others = [b for b in range(n) if b != a]
         split = mixing[a, others]
-        plan = with_ipopt_fallback(
+        plan = with_fallbacks(
             options.qp_backend,
             lambda backend, a=a, split=split: corridor_solver(problem, cache, backend, options, True).solve(
                 stage,
@@ -242,7 +255,7 @@ def solve_joint_qp(
             problem, weights, halfspaces, nominal, options.bounded_mixing, options.tie_break
         )
 
-    return with_ipopt_fallback(options.qp_backend, solve)
+    return with_fallbacks(options.qp_backend, solve, retries=("ipopt",) if options.qp_backend == "piqp" else ())
 
 
 def final_resolve_failure(records: Sequence[SolveRecord]) -> str:

@@ -76,10 +76,22 @@ _QPSOL_OPTIONS = {
 }
 
 
+#: the corridor QP's retry after a failed PIQP solve (:data:`planners.allocation.QP_RETRIES`): PIQP
+#: with the regularization floor 1e-8 instead of its default 1e-10, as the joint QP and the SCP
+#: use from the start. A x100 agent's Stage-2 QP on paper-scaling N = 5 stalled to the iteration
+#: limit at the default floor (0.9 s, then 0.4 s of IPOPT) and solves in 33 ms at 1e-8.
+PIQP_FLOOR = "piqp_floor"
+CORRIDOR_BACKENDS = (*QP_BACKENDS, PIQP_FLOOR)
+
+
 def qp_solver_options(backend: str, max_iter: int) -> dict:
     """The CasADi options of a corridor / joint QP backend with the iteration limit ``max_iter``."""
     if backend == "ipopt":
         return {**_IPOPT_QP_OPTIONS, "ipopt.max_iter": max_iter}
+    if backend == PIQP_FLOOR:
+        options = qp_solver_options("piqp", max_iter)
+        options["piqp"] = {**options["piqp"], "reg_lower_limit": 1e-8}
+        return options
     options = dict(_QPSOL_OPTIONS[backend])
     options[backend] = {**options[backend], "max_iter": max_iter}
     return options
@@ -139,8 +151,8 @@ class CorridorQP:
     """The corridor QP of one shape, built once; :meth:`solve` per agent and stage."""
 
     def __init__(self, shape: CorridorShape) -> None:
-        if shape.backend not in QP_BACKENDS:
-            raise ValueError(f"qp_backend: expected one of {QP_BACKENDS}, got {shape.backend!r}")
+        if shape.backend not in CORRIDOR_BACKENDS:
+            raise ValueError(f"qp_backend: expected one of {CORRIDOR_BACKENDS}, got {shape.backend!r}")
         self.shape = shape
         T, n_b, n_o = shape.horizon, shape.n_others, shape.n_obstacles
         fixed = shape.fixed_mixing
@@ -220,7 +232,7 @@ class CorridorQP:
         if shape.backend == "ipopt":
             self._solver = ca.nlpsol("corridor_qp", "ipopt", prob, options)
         else:
-            self._solver = ca.qpsol("corridor_qp", shape.backend, prob, options)
+            self._solver = ca.qpsol("corridor_qp", "piqp", prob, options)
 
     def solve(
         self,

@@ -61,7 +61,7 @@ from planners.allocation import (
     solve_in_corridors,
     solve_joint_qp,
     solve_stage1,
-    with_ipopt_fallback,
+    with_fallbacks,
 )
 from planners.corridor_qp import CorridorData
 from planners.halfspaces import Halfspaces, build_halfspaces
@@ -186,7 +186,7 @@ def agent_cost_bound(
             candidate.bounds.clear()
         hs, others = candidate.halfspaces, [b for b in range(problem.n_agents) if b != agent]
         widest = hs.mixing_bounds(options.bounded_mixing)[1][agent, others]
-        plan = with_ipopt_fallback(
+        plan = with_fallbacks(
             options.qp_backend,
             lambda backend: corridor_solver(problem, cache, backend, options, True).solve(
                 "bound",

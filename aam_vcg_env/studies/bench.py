@@ -15,8 +15,10 @@ misreports x100 as in the paper's nominal case, and for each variant asked for:
   per-stage wall times of those runs;
 - ``agent_qp_s``: median of one agent-level execution QP;
 - ``stage1_iterations``: median SCP (or IPOPT) iterations over every Stage-1 solve of those runs
-  (the allocation's and the leave-one-out ones); ``fallbacks``: IPOPT fallbacks of the SCP plus
-  elastic QPs over all timed runs (``ipopt_fallbacks`` and ``elastic_qps`` separately);
+  (the allocation's and the leave-one-out ones); ``fallbacks``: IPOPT fallbacks (of the SCP Stage
+  1 and of every corridor and joint QP) plus elastic QPs over all timed runs (``ipopt_fallbacks``
+  and ``elastic_qps`` separately); ``qp_retries``: corridor QPs that PIQP solved only on its retry
+  with the higher regularization floor (``planners.allocation.QP_RETRIES``);
   ``peak_rss_mb``: the peak resident memory of the process (and of its worker processes) after
   the timed runs, before the baseline;
 - ``baseline_stage1_s``: the Opti baseline of the same Stage 1 (``planners.stage1_opti``), and
@@ -46,6 +48,7 @@ import planners
 from aam_vcg_env import scenarios
 from aam_vcg_env.studies.common import code_state
 from planners.allocation import solve_stage1
+from planners.corridor_qp import PIQP_FLOOR
 from planners.problem import as_report_multipliers, reported_weights
 from planners.stage1_opti import solve_stage1_opti
 
@@ -72,6 +75,7 @@ class BenchRow:
     fallbacks: int
     ipopt_fallbacks: int
     elastic_qps: int
+    qp_retries: int
     peak_rss_mb: float
     central_calls: int
     status: str
@@ -104,12 +108,15 @@ def peak_rss_mb() -> float:
     return max(own, children) / 1024
 
 
-def stage1_counts(records) -> tuple[float, int, int]:
-    """``(median iterations, IPOPT fallbacks, elastic QPs)`` of the Stage-1 ``records``."""
+def solve_counts(records) -> tuple[float, int, int, int]:
+    """``(median Stage-1 iterations, IPOPT fallbacks, elastic QPs, PIQP retries)`` of ``records``:
+    the fallbacks of Stage 1 (``ipopt after scp``) and of the QPs (``ipopt after piqp...``), the
+    QPs solved by the retry with the floor (``piqp_floor after piqp``)."""
     stage1 = [r for r in records if r.stage == "stage1"]
-    fallbacks = sum(r.return_status.startswith("ipopt after scp") for r in stage1)
+    fallbacks = sum(r.return_status.startswith("ipopt after") for r in records)
     elastic = sum(int(m) for r in stage1 for m in re.findall(r"(\d+) elastic QPs", r.return_status))
-    return _median([r.iterations for r in stage1]), fallbacks, elastic
+    retries = sum(r.return_status.startswith(f"{PIQP_FLOOR} after") for r in records)
+    return _median([r.iterations for r in stage1]), fallbacks, elastic, retries
 
 
 def bench_agents(
@@ -124,7 +131,8 @@ def bench_agents(
     outcomes = [planners.run(problem, lam, variant, cache=cache, **options) for _ in range(repeats)] or [first]
     timings = {key: _median([o.timings.get(key, np.nan) for o in outcomes]) for key in outcomes[0].timings}
     qp_seconds = [r.seconds for o in outcomes for r in o.solver_records if r.stage == "execution"]
-    iterations, ipopt_fallbacks, elastic_qps = stage1_counts([r for o in outcomes for r in o.solver_records])
+    counts = solve_counts([r for o in outcomes for r in o.solver_records])
+    iterations, ipopt_fallbacks, elastic_qps, qp_retries = counts
     peak = peak_rss_mb()
 
     weights = [
@@ -161,6 +169,7 @@ def bench_agents(
         fallbacks=ipopt_fallbacks + elastic_qps,
         ipopt_fallbacks=ipopt_fallbacks,
         elastic_qps=elastic_qps,
+        qp_retries=qp_retries,
         peak_rss_mb=peak,
         central_calls=int(outcomes[0].central_calls),
         status=outcomes[0].status.value,

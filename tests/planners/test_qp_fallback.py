@@ -1,12 +1,16 @@
-"""The IPOPT fallback of the corridor and joint QPs (planners.allocation.with_ipopt_fallback)."""
+"""The retries of the corridor and joint QPs (planners.allocation.with_fallbacks): PIQP with the
+regularization floor 1e-8, then IPOPT."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 import pytest
 
-from planners.allocation import with_ipopt_fallback
+import planners
+from planners.allocation import QP_RETRIES, with_fallbacks
+from planners.corridor_qp import PIQP_FLOOR
 from planners.results import SolveRecord
 
 
@@ -26,21 +30,50 @@ def solver(outcomes: dict[str, bool], calls: list[str]):
 
 def test_success_needs_no_fallback():
     calls = []
-    result = with_ipopt_fallback("piqp", solver({"piqp": True, "ipopt": True}, calls))
+    result = with_fallbacks("piqp", solver({"piqp": True, PIQP_FLOOR: True, "ipopt": True}, calls))
     assert calls == ["piqp"] and result.record.return_status == "solved"
 
 
-@pytest.mark.parametrize("ipopt_ok", [True, False])
-def test_failed_qp_is_retried_with_ipopt_and_says_so(ipopt_ok):
+def test_a_failed_piqp_qp_is_retried_with_the_floor_first():
     calls = []
-    result = with_ipopt_fallback("piqp", solver({"piqp": False, "ipopt": ipopt_ok}, calls))
-    assert calls == ["piqp", "ipopt"]
-    assert result.record.success is ipopt_ok
-    assert result.record.return_status.startswith("ipopt after piqp (max iterations reached): ")
+    result = with_fallbacks("piqp", solver({"piqp": False, PIQP_FLOOR: True, "ipopt": True}, calls))
+    assert calls == ["piqp", PIQP_FLOOR] and result.record.success
+    assert result.record.return_status == f"{PIQP_FLOOR} after piqp (max iterations reached): solved"
     assert result.record.seconds == pytest.approx(1.0)
 
 
-def test_ipopt_backend_is_not_retried():
+@pytest.mark.parametrize("ipopt_ok", [True, False])
+def test_then_with_ipopt_and_says_so(ipopt_ok):
     calls = []
-    result = with_ipopt_fallback("ipopt", solver({"ipopt": False}, calls))
-    assert calls == ["ipopt"] and not result.record.success
+    result = with_fallbacks("piqp", solver({"piqp": False, PIQP_FLOOR: False, "ipopt": ipopt_ok}, calls))
+    assert calls == ["piqp", PIQP_FLOOR, "ipopt"]
+    assert result.record.success is ipopt_ok
+    assert result.record.return_status.startswith(
+        f"ipopt after {PIQP_FLOOR} (max iterations reached) after piqp (max iterations reached): "
+    )
+    assert result.record.seconds == pytest.approx(1.5)
+
+
+def test_explicit_retries_and_the_ipopt_backend():
+    calls = []
+    result = with_fallbacks("piqp", solver({"piqp": False, "ipopt": True}, calls), retries=("ipopt",))
+    assert calls == ["piqp", "ipopt"] and result.record.return_status.startswith("ipopt after piqp (")
+    calls = []
+    result = with_fallbacks("ipopt", solver({"ipopt": False}, calls))
+    assert calls == ["ipopt"] and not result.record.success and QP_RETRIES["ipopt"] == ()
+
+
+def test_the_stalled_stage2_qp_of_scaling_five_solves_with_the_floor():
+    """The case the floor is for: beside a x100 report on paper-scaling N = 5, PIQP at its default
+    floor stalls to the iteration limit on the misreporter's Stage-2 QP; the retry solves it."""
+    from aam_vcg_env.studies.bench import bench_multipliers, bench_problem
+
+    problem = bench_problem(5)
+    outcome = planners.run(problem, bench_multipliers(5), "P1")
+    assert outcome.ok, outcome.message
+    stage2 = [r for r in outcome.solver_records if r.stage == "stage2"]
+    retried = [r for r in stage2 if "after" in r.return_status]
+    assert [r.return_status.split(":")[0] for r in retried] == [f"{PIQP_FLOOR} after piqp (max iterations reached)"]
+    assert retried[0].success and all(r.success for r in stage2)
+    assert not any(r.return_status.startswith("ipopt") for r in outcome.solver_records)
+    assert np.isfinite(outcome.social_valuation)

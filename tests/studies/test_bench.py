@@ -12,7 +12,7 @@ import pytest
 
 import planners
 from aam_vcg_env import cli
-from aam_vcg_env.studies.bench import PAPER_TABLE_I, report_json, run_benchmark, stage1_counts
+from aam_vcg_env.studies.bench import PAPER_TABLE_I, report_json, run_benchmark, solve_counts
 from planners.results import SolveRecord
 
 ROW_KEYS = {
@@ -43,7 +43,7 @@ def test_report_rows_carry_the_pinned_keys(two_agent_report):
     assert row["stage1_iterations"] >= 1 and row["peak_rss_mb"] > 0
     # the baseline is compared on its own (sampled-only) problem, the mechanism plans between the samples
     assert row["baseline_ratio"] == pytest.approx(row["baseline_stage1_s"] / row["stage1_sampled_s"])
-    assert row["fallbacks"] == row["ipopt_fallbacks"] + row["elastic_qps"] >= 0
+    assert row["fallbacks"] == row["ipopt_fallbacks"] + row["elastic_qps"] >= 0 and row["qp_retries"] >= 0
     # the quality guard beside the timing: the fast Stage 1 within 0.1 % of the Opti baseline or better
     assert row["stage1_objective_gap"] <= 1e-3
     assert {"machine", "date", "repetitions"} <= set(two_agent_report)
@@ -72,14 +72,16 @@ def test_cli_bench_takes_the_mechanism_flags(tmp_path):
     assert report["options"] == {"inter_sample_safety": False, "stage1_solver": "scp", "workers": 1}
 
 
-def test_stage1_counts_read_fallbacks_and_elastic_qps_from_the_records():
+def test_solve_counts_read_fallbacks_and_elastic_qps_from_the_records():
     records = [
         SolveRecord("stage1", True, "converged (2 elastic QPs, 1 fine QPs retried coarse)", 12, 0.1),
         SolveRecord("stage1", True, "ipopt after scp (max_iterations; 3 elastic QPs): Solve_Succeeded", 30, 1.0),
         SolveRecord("stage1", True, "converged", 8, 0.1),
         SolveRecord("execution", True, "solved", 9, 0.01),
+        SolveRecord("stage2", True, "piqp_floor after piqp (max iterations reached): solved", 9, 0.9),
+        SolveRecord("final", True, "ipopt after piqp_floor (x) after piqp (y): Solve_Succeeded", 9, 0.9),
     ]
-    assert stage1_counts(records) == (12, 1, 5)
+    assert solve_counts(records) == (12, 2, 5, 1)
 
 
 def test_report_json_nulls_non_finite_numbers():
