@@ -180,7 +180,10 @@ def agent_cost_bound(
     the QP fails. Kept per weight direction and scaled: ``min J_a(s theta) = s min J_a(theta)``."""
     Q, Qf, R = weights[agent]
     scale = float(np.sum(Q) + np.sum(Qf) + np.sum(R))
-    key = (agent, np.round(np.concatenate([np.ravel(m) for m in (Q, Qf, R)]) / scale, 12).tobytes())
+    scale = scale if scale > 0 else 1.0
+    direction = np.round(np.concatenate([np.ravel(m) for m in (Q, Qf, R)]) / scale, 12).tobytes()
+    # and every option the bound QP reads (the range is shared by runs with other ones)
+    key = (agent, direction, options.bounded_mixing, options.qp_backend, options.qp_max_iter)
     if key not in candidate.bounds:
         if len(candidate.bounds) >= _BOUNDS_KEPT:
             candidate.bounds.clear()

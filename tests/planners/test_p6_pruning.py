@@ -93,3 +93,18 @@ def test_a_pivot_prunes_too(compact3):
     assert pivot.ok and pivot.pruned >= 1
     assert pivot.central_calls == len(reduced.candidates)  # the rule's count, pruned or not
     assert len(pivot.records) == len(reduced.candidates) - pivot.pruned  # the QPs actually solved
+
+
+def test_bounds_are_kept_per_option_the_bound_qp_reads(compact3):
+    """The range is shared by runs with other QP options: the paper's unbounded mixing widens the
+    corridors, so its bound is lower, and a bound kept for the bounded mixing must not serve it."""
+    cache = SolverCache()
+    bounded = planners.MechanismOptions(stage1_orders="all")
+    unbounded = planners.MechanismOptions(stage1_orders="all", bounded_mixing=False)
+    candidate = reference_range(compact3, bounded, cache).candidates[0]
+    assert reference_range(compact3, unbounded, cache).candidates[0] is candidate  # one range for both
+    weights = weights_of(compact3, [1.0, 1.0, 1.0])
+    tight = relaxed_cost_bound(compact3, weights, candidate, bounded, cache)
+    wide = relaxed_cost_bound(compact3, weights, candidate, unbounded, cache)
+    assert wide < tight
+    assert relaxed_cost_bound(compact3, weights, candidate, bounded, cache) == tight
