@@ -31,7 +31,7 @@ from planners.joint_qp import JointShape
 from planners.options import MechanismOptions
 from planners.passing_orders import Order, candidate_orders
 from planners.problem import Problem
-from planners.results import Allocation, SolveRecord, Stage1Result, TrajectorySet
+from planners.results import AgentPlan, Allocation, SolveRecord, Stage1Result, TrajectorySet
 from planners.safety import pairwise_min_distance
 from planners.solver_cache import SolverCache
 from planners.stage1 import CentralShape
@@ -89,9 +89,10 @@ def corridor_solver(problem: Problem, cache: SolverCache, backend: str, options:
 
 
 #: what a failed corridor QP is retried with, in order: PIQP with the regularization floor 1e-8
-#: (:data:`planners.corridor_qp.PIQP_FLOOR`), then IPOPT. The joint QP has that floor already and
-#: goes to IPOPT directly (:func:`solve_joint_qp`).
+#: (:data:`planners.corridor_qp.PIQP_FLOOR`), then IPOPT
 QP_RETRIES = {"piqp": (PIQP_FLOOR, "ipopt"), "ipopt": ()}
+#: the joint QP's: its PIQP has that floor already (:mod:`planners.joint_qp`), so IPOPT directly
+JOINT_QP_RETRIES = {"piqp": ("ipopt",), "ipopt": ()}
 
 
 def with_fallbacks(backend: str, solve, retries: Sequence[str] | None = None):
@@ -165,6 +166,35 @@ def even_mixing(halfspaces: Halfspaces) -> np.ndarray:
     return mixing
 
 
+def fixed_split_plan(
+    stage: str,
+    problem: Problem,
+    weights: Weights,
+    halfspaces: Halfspaces,
+    agent: int,
+    split: np.ndarray,
+    guess: TrajectorySet,
+    options: MechanismOptions,
+    cache: SolverCache,
+) -> AgentPlan:
+    """``agent``'s corridor QP with its shares ``mu_a. = split (N-1, T+1)`` fixed, from ``guess``
+    (the retries of :func:`with_fallbacks` included)."""
+    return with_fallbacks(
+        options.qp_backend,
+        lambda backend: corridor_solver(problem, cache, backend, options, True).solve(
+            stage,
+            problem.agents[agent],
+            problem.dynamics,
+            weights[agent],
+            CorridorData.for_agent(halfspaces, agent),
+            split,
+            split,
+            guess.states[agent],
+            guess.controls[agent],
+        ),
+    )
+
+
 def solve_in_corridors(
     stage: str,
     problem: Problem,
@@ -183,22 +213,8 @@ def solve_in_corridors(
     states, controls = np.zeros((n, T + 1, 4)), np.zeros((n, T, 2))
     costs, records = np.zeros(n), []
     for a in range(n):
-        others = [b for b in range(n) if b != a]
-        split = mixing[a, others]
-        plan = with_fallbacks(
-            options.qp_backend,
-            lambda backend, a=a, split=split: corridor_solver(problem, cache, backend, options, True).solve(
-                stage,
-                problem.agents[a],
-                problem.dynamics,
-                weights[a],
-                CorridorData.for_agent(halfspaces, a),
-                split,
-                split,
-                guess.states[a],
-                guess.controls[a],
-            ),
-        )
+        split = mixing[a, [b for b in range(n) if b != a]]
+        plan = fixed_split_plan(stage, problem, weights, halfspaces, a, split, guess, options, cache)
         states[a], controls[a], costs[a] = plan.states, plan.controls, plan.cost
         records.append(plan.record)
     return TrajectorySet(states, controls), costs, records
@@ -255,7 +271,7 @@ def solve_joint_qp(
             problem, weights, halfspaces, nominal, options.bounded_mixing, options.tie_break
         )
 
-    return with_fallbacks(options.qp_backend, solve, retries=("ipopt",) if options.qp_backend == "piqp" else ())
+    return with_fallbacks(options.qp_backend, solve, JOINT_QP_RETRIES[options.qp_backend])
 
 
 def final_resolve_failure(records: Sequence[SolveRecord]) -> str:

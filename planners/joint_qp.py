@@ -25,7 +25,7 @@ import casadi as ca
 import numpy as np
 
 from planners.bounds import trajectory_bounds
-from planners.corridor_qp import QP_BACKENDS, qp_solver_options
+from planners.corridor_qp import PIQP_FLOOR, QP_BACKENDS, qp_solver_options
 from planners.cost import trajectory_cost
 from planners.halfspaces import Halfspaces
 from planners.layout import TrajectoryLayout
@@ -156,12 +156,10 @@ class JointCorridorQP:
         self._lbg = np.concatenate(lbg + [np.array(lo)])
         self._ubg = np.concatenate(ubg + [np.array(hi)])
         prob = {"x": z, "p": params, "f": objective, "g": ca.vertcat(*g)}
-        options = qp_solver_options(shape.backend, shape.max_iter)
-        if shape.backend == "piqp":
-            # regularization floor 1e-8 instead of PIQP's 1e-10, as in the SCP Stage 1: with a x10 or
-            # x100 report the joint KKT stalls to the iteration limit at the default floor (every
-            # such P6 step on paper-nominal fell back to IPOPT, 4-8 s per QP); with 1e-8 none did
-            options["piqp"] = {**options["piqp"], "reg_lower_limit": 1e-8}
+        # PIQP with the regularization floor 1e-8 instead of its 1e-10, as in the SCP Stage 1: with a
+        # x10 or x100 report the joint KKT stalls to the iteration limit at the default floor (every
+        # such P6 step on paper-nominal fell back to IPOPT, 4-8 s per QP); with 1e-8 none did
+        options = qp_solver_options(PIQP_FLOOR if shape.backend == "piqp" else shape.backend, shape.max_iter)
         if shape.backend == "ipopt":
             self._solver = ca.nlpsol("joint_qp", "ipopt", prob, options)
         else:

@@ -138,6 +138,14 @@ class MechanismOptions:
         if self.stage1_orders is not None:
             check_orders_setting(self.stage1_orders)
 
+    def stage1_settings(self) -> dict[str, Any]:
+        """The options a Stage-1 solve reads (part of the key of what is cached per scenario)."""
+        return {
+            "stage1_solver": self.stage1_solver,
+            "stage1_max_iter": self.stage1_max_iter,
+            "inter_sample_safety": self.inter_sample_safety,
+        }
+
     def for_variant(self, variant: str) -> MechanismOptions:
         """These options with ``stage1_orders`` resolved: ``None`` is the variant's default
         (:data:`DEFAULT_STAGE1_ORDERS`)."""

@@ -30,13 +30,8 @@ from planners.solver_cache import SolverCache
 
 def start_key(problem: Problem, order: Order | None, options: MechanismOptions) -> str:
     """What a reference start depends on: the scenario's data (not its name), the order and the Stage-1 options."""
-    relevant = {
-        "order": None if order is None else list(order),
-        "stage1_solver": options.stage1_solver,
-        "stage1_max_iter": options.stage1_max_iter,
-        "inter_sample_safety": options.inter_sample_safety,
-    }
-    return scenario_digest(problem, reference_start=relevant)
+    order_list = None if order is None else list(order)
+    return scenario_digest(problem, reference_start={"order": order_list, **options.stage1_settings()})
 
 
 def reference_start(

@@ -55,19 +55,22 @@ class SolverCache:
     def reference_range(self, key: str, build: Callable[[], Any]) -> Any:
         """The P6 range stored under ``key`` (:func:`planners.strategyproof.range_key`), built by
         ``build()`` on a miss."""
-        if key not in self._ranges:
-            self._ranges[key] = build()
-        return self._ranges[key]
+        return _kept(self._ranges, key, build)
 
     def reference_start(self, key: str, build: Callable[[], Any]) -> Any:
         """The leave-one-out reference start stored under ``key``
         (:func:`planners.reference_starts.start_key`), built by ``build()`` on a miss."""
-        if key not in self._starts:
-            self._starts[key] = build()
-        return self._starts[key]
+        return _kept(self._starts, key, build)
 
     def __len__(self) -> int:
         return len(self._central) + len(self._central_scp) + len(self._corridor) + len(self._joint)
+
+
+def _kept(store: LRUCache, key: str, build: Callable[[], Any]) -> Any:
+    """``store[key]``, built by ``build()`` and stored on a miss."""
+    if key not in store:
+        store[key] = build()
+    return store[key]
 
 
 _DEFAULT = SolverCache()

@@ -53,17 +53,15 @@ import numpy as np
 
 from planners.allocation import (
     Weights,
-    corridor_solver,
     costs_of,
     final_resolve_failure,
+    fixed_split_plan,
     inter_sample_failure,
     nominal_gap_failure,
     solve_in_corridors,
     solve_joint_qp,
     solve_stage1,
-    with_fallbacks,
 )
-from planners.corridor_qp import CorridorData
 from planners.halfspaces import Halfspaces, build_halfspaces
 from planners.initial_guess import initial_guess
 from planners.options import MechanismOptions
@@ -116,13 +114,7 @@ class ReferenceRange:
 
 def range_key(problem: Problem, options: MechanismOptions) -> str:
     """What the range depends on: the scenario's data (not its name) and the Stage-1 options."""
-    relevant = {
-        "stage1_orders": options.stage1_orders,
-        "stage1_solver": options.stage1_solver,
-        "stage1_max_iter": options.stage1_max_iter,
-        "inter_sample_safety": options.inter_sample_safety,
-    }
-    return scenario_digest(problem, options=relevant)
+    return scenario_digest(problem, options={"stage1_orders": options.stage1_orders, **options.stage1_settings()})
 
 
 def reference_range(problem: Problem, options: MechanismOptions, cache: SolverCache) -> ReferenceRange:
@@ -187,21 +179,10 @@ def agent_cost_bound(
     if key not in candidate.bounds:
         if len(candidate.bounds) >= _BOUNDS_KEPT:
             candidate.bounds.clear()
-        hs, others = candidate.halfspaces, [b for b in range(problem.n_agents) if b != agent]
-        widest = hs.mixing_bounds(options.bounded_mixing)[1][agent, others]
-        plan = with_fallbacks(
-            options.qp_backend,
-            lambda backend: corridor_solver(problem, cache, backend, options, True).solve(
-                "bound",
-                problem.agents[agent],
-                problem.dynamics,
-                weights[agent],
-                CorridorData.for_agent(hs, agent),
-                widest,
-                widest,
-                candidate.nominal.states[agent],
-                candidate.nominal.controls[agent],
-            ),
+        others = [b for b in range(problem.n_agents) if b != agent]
+        widest = candidate.halfspaces.mixing_bounds(options.bounded_mixing)[1][agent, others]
+        plan = fixed_split_plan(
+            "bound", problem, weights, candidate.halfspaces, agent, widest, candidate.nominal, options, cache
         )
         candidate.bounds[key] = plan.cost / scale if plan.record.success else -np.inf
     return scale * candidate.bounds[key]
@@ -245,7 +226,8 @@ def allocate_in_range(
         return Allocation(Status.STAGE1_FAILED, message, None, np.full(n, np.nan), central_calls=calls, candidates=0)
 
     started = time.perf_counter()
-    bounds = [relaxed_cost_bound(problem, weights, c, options, cache) for c in reference.candidates]
+    # one candidate: nothing to prune, no bound to compute
+    bounds = [relaxed_cost_bound(problem, weights, c, options, cache) for c in reference.candidates] if K > 1 else [0.0]
     timings["bounds"] = time.perf_counter() - started
     started = time.perf_counter()
     records, best, best_key, failures, pruned = [], None, (np.inf, K), [], 0
