@@ -81,16 +81,22 @@ _QPSOL_OPTIONS = {
 #: use from the start. A x100 agent's Stage-2 QP on paper-scaling N = 5 stalled to the iteration
 #: limit at the default floor (0.9 s, then 0.4 s of IPOPT) and solves in 33 ms at 1e-8.
 PIQP_FLOOR = "piqp_floor"
-CORRIDOR_BACKENDS = (*QP_BACKENDS, PIQP_FLOOR)
+#: the second retry: PIQP with the cost scaled in its Ruiz preconditioner (``preconditioner_scale_cost``).
+#: On paper-scaling N = 10 beside the x100 report the misreporter's Stage-2 QP of one leave-one-out
+#: run stalled to the limit at both floors (1.9 s each, then 1.1 s of IPOPT); scaled it solves in
+#: 0.1 s, as do the two stalls the floor solves (measured on the three captured QPs, 2026-12-16)
+PIQP_SCALED = "piqp_scaled"
+CORRIDOR_BACKENDS = (*QP_BACKENDS, PIQP_FLOOR, PIQP_SCALED)
 
 
 def qp_solver_options(backend: str, max_iter: int) -> dict:
     """The CasADi options of a corridor / joint QP backend with the iteration limit ``max_iter``."""
     if backend == "ipopt":
         return {**_IPOPT_QP_OPTIONS, "ipopt.max_iter": max_iter}
-    if backend == PIQP_FLOOR:
+    if backend in (PIQP_FLOOR, PIQP_SCALED):
         options = qp_solver_options("piqp", max_iter)
-        options["piqp"] = {**options["piqp"], "reg_lower_limit": 1e-8}
+        extra = {"reg_lower_limit": 1e-8} if backend == PIQP_FLOOR else {"preconditioner_scale_cost": True}
+        options["piqp"] = {**options["piqp"], **extra}
         return options
     options = dict(_QPSOL_OPTIONS[backend])
     options[backend] = {**options[backend], "max_iter": max_iter}

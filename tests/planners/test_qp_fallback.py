@@ -1,5 +1,5 @@
 """The retries of the corridor and joint QPs (planners.allocation.with_fallbacks): PIQP with the
-regularization floor 1e-8, then IPOPT."""
+regularization floor 1e-8, PIQP with the cost in its preconditioner, then IPOPT."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pytest
 
 import planners
 from planners.allocation import QP_RETRIES, with_fallbacks
-from planners.corridor_qp import PIQP_FLOOR
+from planners.corridor_qp import PIQP_FLOOR, PIQP_SCALED
 from planners.results import SolveRecord
 
 
@@ -30,28 +30,40 @@ def solver(outcomes: dict[str, bool], calls: list[str]):
 
 def test_success_needs_no_fallback():
     calls = []
-    result = with_fallbacks("piqp", solver({"piqp": True, PIQP_FLOOR: True, "ipopt": True}, calls))
+    result = with_fallbacks("piqp", solver({"piqp": True, PIQP_FLOOR: True, PIQP_SCALED: True, "ipopt": True}, calls))
     assert calls == ["piqp"] and result.record.return_status == "solved"
 
 
 def test_a_failed_piqp_qp_is_retried_with_the_floor_first():
     calls = []
-    result = with_fallbacks("piqp", solver({"piqp": False, PIQP_FLOOR: True, "ipopt": True}, calls))
+    result = with_fallbacks("piqp", solver({"piqp": False, PIQP_FLOOR: True, PIQP_SCALED: True, "ipopt": True}, calls))
     assert calls == ["piqp", PIQP_FLOOR] and result.record.success
     assert result.record.return_status == f"{PIQP_FLOOR} after piqp (max iterations reached): solved"
     assert result.record.seconds == pytest.approx(1.0)
 
 
+def test_then_with_the_scaled_cost():
+    calls = []
+    result = with_fallbacks("piqp", solver({"piqp": False, PIQP_FLOOR: False, PIQP_SCALED: True, "ipopt": True}, calls))
+    assert calls == ["piqp", PIQP_FLOOR, PIQP_SCALED] and result.record.success
+    assert result.record.return_status == (
+        f"{PIQP_SCALED} after {PIQP_FLOOR} (max iterations reached) after piqp (max iterations reached): solved"
+    )
+    assert result.record.seconds == pytest.approx(1.5)
+
+
 @pytest.mark.parametrize("ipopt_ok", [True, False])
 def test_then_with_ipopt_and_says_so(ipopt_ok):
     calls = []
-    result = with_fallbacks("piqp", solver({"piqp": False, PIQP_FLOOR: False, "ipopt": ipopt_ok}, calls))
-    assert calls == ["piqp", PIQP_FLOOR, "ipopt"]
+    outcomes = {"piqp": False, PIQP_FLOOR: False, PIQP_SCALED: False, "ipopt": ipopt_ok}
+    result = with_fallbacks("piqp", solver(outcomes, calls))
+    assert calls == ["piqp", PIQP_FLOOR, PIQP_SCALED, "ipopt"]
     assert result.record.success is ipopt_ok
     assert result.record.return_status.startswith(
-        f"ipopt after {PIQP_FLOOR} (max iterations reached) after piqp (max iterations reached): "
+        f"ipopt after {PIQP_SCALED} (max iterations reached) after {PIQP_FLOOR} (max iterations reached) "
+        "after piqp (max iterations reached): "
     )
-    assert result.record.seconds == pytest.approx(1.5)
+    assert result.record.seconds == pytest.approx(2.0)
 
 
 def test_explicit_retries_and_the_ipopt_backend():
@@ -77,3 +89,31 @@ def test_the_stalled_stage2_qp_of_scaling_five_solves_with_the_floor():
     assert retried[0].success and all(r.success for r in stage2)
     assert not any(r.return_status.startswith("ipopt") for r in outcome.solver_records)
     assert np.isfinite(outcome.social_valuation)
+
+
+def test_the_qp_neither_floor_solves_solves_with_the_scaled_cost():
+    """The case the scaled cost is for: paper-scaling N = 10 without agent 1 (a leave-one-out run of
+    the bench), the x100 misreporter's Stage-2 QP stalls to the iteration limit at both
+    regularization floors; the scaled cost solves it, so no corridor QP of the allocation falls
+    back to IPOPT."""
+    from dataclasses import replace
+
+    from aam_vcg_env.studies.bench import bench_multipliers, bench_problem
+    from planners.allocation import allocate
+    from planners.problem import as_report_multipliers, reported_weights
+
+    full = bench_problem(10)
+    keep = [i for i in range(10) if i != 1]
+    problem = replace(full, agents=tuple(full.agents[i] for i in keep))
+    lam = as_report_multipliers(bench_multipliers(10), 10)[keep]
+    weights = [reported_weights(a, lam[i]) for i, a in enumerate(problem.agents)]
+    options = planners.MechanismOptions().for_variant("P4")
+    allocation = allocate(problem, weights, "P4", options, planners.SolverCache())
+    assert allocation.ok, allocation.message
+    stage2 = [r for r in allocation.records if r.stage == "stage2"]
+    retried = [r for r in stage2 if "after" in r.return_status]
+    assert [r.return_status.split(":")[0] for r in retried] == [
+        f"{PIQP_SCALED} after {PIQP_FLOOR} (max iterations reached) after piqp (max iterations reached)"
+    ]
+    assert all(r.success for r in stage2)
+    assert not any(r.return_status.startswith("ipopt") for r in allocation.records)
