@@ -23,7 +23,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from planners.corridor_qp import PIQP_FLOOR, PIQP_SCALED, CorridorData, CorridorShape
+from planners.corridor_qp import PIQP_CONDENSED, PIQP_FLOOR, CorridorData, CorridorShape
 from planners.cost import trajectory_cost
 from planners.halfspaces import Halfspaces, build_halfspaces, nominal_margins, reconcile_mixing
 from planners.initial_guess import initial_guess
@@ -89,9 +89,9 @@ def corridor_solver(problem: Problem, cache: SolverCache, backend: str, options:
 
 
 #: what a failed corridor QP is retried with, in order: PIQP with the regularization floor 1e-8
-#: (:data:`planners.corridor_qp.PIQP_FLOOR`), PIQP with the cost in its preconditioner
-#: (:data:`planners.corridor_qp.PIQP_SCALED`), then IPOPT
-QP_RETRIES = {"piqp": (PIQP_FLOOR, PIQP_SCALED, "ipopt"), "ipopt": ()}
+#: (:data:`planners.corridor_qp.PIQP_FLOOR`), PIQP with the equality rows condensed in its KKT
+#: matrix (:data:`planners.corridor_qp.PIQP_CONDENSED`), then IPOPT
+QP_RETRIES = {"piqp": (PIQP_FLOOR, PIQP_CONDENSED, "ipopt"), "ipopt": ()}
 #: the joint QP's: its PIQP has that floor already (:mod:`planners.joint_qp`), so IPOPT directly
 JOINT_QP_RETRIES = {"piqp": ("ipopt",), "ipopt": ()}
 
@@ -102,7 +102,7 @@ def with_fallbacks(backend: str, solve, retries: Sequence[str] | None = None):
 
     The QPs are convex and, with the bounded mixing, feasible by construction, so a PIQP failure
     (e.g. its iteration limit) is numerical: PIQP with a higher regularization floor, PIQP with the
-    cost scaled in its preconditioner, then IPOPT (slower but robust). A retried record reads
+    equality rows condensed in its KKT matrix, then IPOPT (slower but robust). A retried record reads
     ``ipopt after piqp (<piqp status>): <ipopt status>`` (each earlier attempt named with its
     status, the latest first), its seconds the sum.
     """

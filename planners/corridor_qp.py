@@ -81,21 +81,23 @@ _QPSOL_OPTIONS = {
 #: use from the start. A x100 agent's Stage-2 QP on paper-scaling N = 5 stalled to the iteration
 #: limit at the default floor (0.9 s, then 0.4 s of IPOPT) and solves in 33 ms at 1e-8.
 PIQP_FLOOR = "piqp_floor"
-#: the second retry: PIQP with the cost scaled in its Ruiz preconditioner (``preconditioner_scale_cost``).
-#: On paper-scaling N = 10 beside the x100 report the misreporter's Stage-2 QP of one leave-one-out
-#: run stalled to the limit at both floors (1.9 s each, then 1.1 s of IPOPT); scaled it solves in
-#: 0.1 s, as do the two stalls the floor solves (measured on the three captured QPs, 2026-12-16)
-PIQP_SCALED = "piqp_scaled"
-CORRIDOR_BACKENDS = (*QP_BACKENDS, PIQP_FLOOR, PIQP_SCALED)
+#: the second retry: PIQP with the equality rows condensed into its KKT matrix
+#: (``kkt_solver = sparse_ldlt_eq_cond``). Four Stage-2 QPs of the paper-scaling bench stalled to the
+#: limit at the default floor (N = 5; N = 10 without agent 1 or 6; N = 15, agent 0 of the
+#: allocation); two of them stall at the floor 1e-8 too (and one of those with the cost scaled in
+#: the preconditioner as well), and each went to IPOPT. Condensed, all four solve in 0.04-0.27 s
+#: (measured 2026-12-16, docs/performance.md)
+PIQP_CONDENSED = "piqp_condensed"
+CORRIDOR_BACKENDS = (*QP_BACKENDS, PIQP_FLOOR, PIQP_CONDENSED)
 
 
 def qp_solver_options(backend: str, max_iter: int) -> dict:
     """The CasADi options of a corridor / joint QP backend with the iteration limit ``max_iter``."""
     if backend == "ipopt":
         return {**_IPOPT_QP_OPTIONS, "ipopt.max_iter": max_iter}
-    if backend in (PIQP_FLOOR, PIQP_SCALED):
+    if backend in (PIQP_FLOOR, PIQP_CONDENSED):
         options = qp_solver_options("piqp", max_iter)
-        extra = {"reg_lower_limit": 1e-8} if backend == PIQP_FLOOR else {"preconditioner_scale_cost": True}
+        extra = {"reg_lower_limit": 1e-8} if backend == PIQP_FLOOR else {"kkt_solver": "sparse_ldlt_eq_cond"}
         options["piqp"] = {**options["piqp"], **extra}
         return options
     options = dict(_QPSOL_OPTIONS[backend])

@@ -18,7 +18,7 @@ misreports x100 as in the paper's nominal case, and for each variant asked for:
   (the allocation's and the leave-one-out ones); ``fallbacks``: IPOPT fallbacks (of the SCP Stage
   1 and of every corridor and joint QP) plus elastic QPs over all timed runs (``ipopt_fallbacks``
   and ``elastic_qps`` separately); ``qp_retries``: corridor QPs that PIQP solved only on a retry
-  (the higher regularization floor or the scaled cost; ``planners.allocation.QP_RETRIES``);
+  (the higher regularization floor or the condensed KKT; ``planners.allocation.QP_RETRIES``);
   ``peak_rss_mb``: the peak resident memory of the process (and of its worker processes) after
   the timed runs, before the baseline;
 - ``baseline_stage1_s``: the Opti baseline of the same Stage 1 (``planners.stage1_opti``), and
@@ -48,7 +48,7 @@ import planners
 from aam_vcg_env import scenarios
 from aam_vcg_env.studies.common import code_state
 from planners.allocation import solve_stage1
-from planners.corridor_qp import PIQP_FLOOR, PIQP_SCALED
+from planners.corridor_qp import PIQP_CONDENSED, PIQP_FLOOR
 from planners.problem import as_report_multipliers, reported_weights
 from planners.stage1_opti import solve_stage1_opti
 
@@ -111,11 +111,11 @@ def peak_rss_mb() -> float:
 def solve_counts(records) -> tuple[float, int, int, int]:
     """``(median Stage-1 iterations, IPOPT fallbacks, elastic QPs, PIQP retries)`` of ``records``:
     the fallbacks of Stage 1 (``ipopt after scp``) and of the QPs (``ipopt after piqp...``), the
-    QPs solved by a PIQP retry (``piqp_floor after piqp``, ``piqp_scaled after ...``)."""
+    QPs solved by a PIQP retry (``piqp_floor after piqp``, ``piqp_condensed after ...``)."""
     stage1 = [r for r in records if r.stage == "stage1"]
     fallbacks = sum(r.return_status.startswith("ipopt after") for r in records)
     elastic = sum(int(m) for r in stage1 for m in re.findall(r"(\d+) elastic QPs", r.return_status))
-    retries = sum(r.return_status.startswith((f"{PIQP_FLOOR} after", f"{PIQP_SCALED} after")) for r in records)
+    retries = sum(r.return_status.startswith((f"{PIQP_FLOOR} after", f"{PIQP_CONDENSED} after")) for r in records)
     return _median([r.iterations for r in stage1]), fallbacks, elastic, retries
 
 

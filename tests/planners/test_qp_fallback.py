@@ -1,5 +1,5 @@
 """The retries of the corridor and joint QPs (planners.allocation.with_fallbacks): PIQP with the
-regularization floor 1e-8, PIQP with the cost in its preconditioner, then IPOPT."""
+regularization floor 1e-8, PIQP with the equality rows condensed in its KKT matrix, then IPOPT."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pytest
 
 import planners
 from planners.allocation import QP_RETRIES, with_fallbacks
-from planners.corridor_qp import PIQP_FLOOR, PIQP_SCALED
+from planners.corridor_qp import PIQP_CONDENSED, PIQP_FLOOR
 from planners.results import SolveRecord
 
 
@@ -30,24 +30,30 @@ def solver(outcomes: dict[str, bool], calls: list[str]):
 
 def test_success_needs_no_fallback():
     calls = []
-    result = with_fallbacks("piqp", solver({"piqp": True, PIQP_FLOOR: True, PIQP_SCALED: True, "ipopt": True}, calls))
+    result = with_fallbacks(
+        "piqp", solver({"piqp": True, PIQP_FLOOR: True, PIQP_CONDENSED: True, "ipopt": True}, calls)
+    )
     assert calls == ["piqp"] and result.record.return_status == "solved"
 
 
 def test_a_failed_piqp_qp_is_retried_with_the_floor_first():
     calls = []
-    result = with_fallbacks("piqp", solver({"piqp": False, PIQP_FLOOR: True, PIQP_SCALED: True, "ipopt": True}, calls))
+    result = with_fallbacks(
+        "piqp", solver({"piqp": False, PIQP_FLOOR: True, PIQP_CONDENSED: True, "ipopt": True}, calls)
+    )
     assert calls == ["piqp", PIQP_FLOOR] and result.record.success
     assert result.record.return_status == f"{PIQP_FLOOR} after piqp (max iterations reached): solved"
     assert result.record.seconds == pytest.approx(1.0)
 
 
-def test_then_with_the_scaled_cost():
+def test_then_with_the_condensed_kkt():
     calls = []
-    result = with_fallbacks("piqp", solver({"piqp": False, PIQP_FLOOR: False, PIQP_SCALED: True, "ipopt": True}, calls))
-    assert calls == ["piqp", PIQP_FLOOR, PIQP_SCALED] and result.record.success
+    result = with_fallbacks(
+        "piqp", solver({"piqp": False, PIQP_FLOOR: False, PIQP_CONDENSED: True, "ipopt": True}, calls)
+    )
+    assert calls == ["piqp", PIQP_FLOOR, PIQP_CONDENSED] and result.record.success
     assert result.record.return_status == (
-        f"{PIQP_SCALED} after {PIQP_FLOOR} (max iterations reached) after piqp (max iterations reached): solved"
+        f"{PIQP_CONDENSED} after {PIQP_FLOOR} (max iterations reached) after piqp (max iterations reached): solved"
     )
     assert result.record.seconds == pytest.approx(1.5)
 
@@ -55,12 +61,12 @@ def test_then_with_the_scaled_cost():
 @pytest.mark.parametrize("ipopt_ok", [True, False])
 def test_then_with_ipopt_and_says_so(ipopt_ok):
     calls = []
-    outcomes = {"piqp": False, PIQP_FLOOR: False, PIQP_SCALED: False, "ipopt": ipopt_ok}
+    outcomes = {"piqp": False, PIQP_FLOOR: False, PIQP_CONDENSED: False, "ipopt": ipopt_ok}
     result = with_fallbacks("piqp", solver(outcomes, calls))
-    assert calls == ["piqp", PIQP_FLOOR, PIQP_SCALED, "ipopt"]
+    assert calls == ["piqp", PIQP_FLOOR, PIQP_CONDENSED, "ipopt"]
     assert result.record.success is ipopt_ok
     assert result.record.return_status.startswith(
-        f"ipopt after {PIQP_SCALED} (max iterations reached) after {PIQP_FLOOR} (max iterations reached) "
+        f"ipopt after {PIQP_CONDENSED} (max iterations reached) after {PIQP_FLOOR} (max iterations reached) "
         "after piqp (max iterations reached): "
     )
     assert result.record.seconds == pytest.approx(2.0)
@@ -91,10 +97,10 @@ def test_the_stalled_stage2_qp_of_scaling_five_solves_with_the_floor():
     assert np.isfinite(outcome.social_valuation)
 
 
-def test_the_qp_neither_floor_solves_solves_with_the_scaled_cost():
-    """The case the scaled cost is for: paper-scaling N = 10 without agent 1 (a leave-one-out run of
+def test_the_qp_neither_floor_solves_solves_with_the_condensed_kkt():
+    """A case the condensed KKT is for: paper-scaling N = 10 without agent 1 (a leave-one-out run of
     the bench), the x100 misreporter's Stage-2 QP stalls to the iteration limit at both
-    regularization floors; the scaled cost solves it, so no corridor QP of the allocation falls
+    regularization floors; the condensed KKT solves it, so no corridor QP of the allocation falls
     back to IPOPT."""
     from dataclasses import replace
 
@@ -113,7 +119,7 @@ def test_the_qp_neither_floor_solves_solves_with_the_scaled_cost():
     stage2 = [r for r in allocation.records if r.stage == "stage2"]
     retried = [r for r in stage2 if "after" in r.return_status]
     assert [r.return_status.split(":")[0] for r in retried] == [
-        f"{PIQP_SCALED} after {PIQP_FLOOR} (max iterations reached) after piqp (max iterations reached)"
+        f"{PIQP_CONDENSED} after {PIQP_FLOOR} (max iterations reached) after piqp (max iterations reached)"
     ]
     assert all(r.success for r in stage2)
     assert not any(r.return_status.startswith("ipopt") for r in allocation.records)
