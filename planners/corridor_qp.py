@@ -88,17 +88,18 @@ PIQP_FLOOR = "piqp_floor"
 #: the preconditioner as well), and each went to IPOPT. Condensed, all four solve in 0.04-0.27 s
 #: (measured 2026-12-16, docs/performance.md)
 PIQP_CONDENSED = "piqp_condensed"
-CORRIDOR_BACKENDS = (*QP_BACKENDS, PIQP_FLOOR, PIQP_CONDENSED)
+#: the PIQP settings of each retry, on top of the corridor QP's own
+_PIQP_RETRY_SETTINGS = {PIQP_FLOOR: {"reg_lower_limit": 1e-8}, PIQP_CONDENSED: {"kkt_solver": "sparse_ldlt_eq_cond"}}
+CORRIDOR_BACKENDS = (*QP_BACKENDS, *_PIQP_RETRY_SETTINGS)
 
 
 def qp_solver_options(backend: str, max_iter: int) -> dict:
     """The CasADi options of a corridor / joint QP backend with the iteration limit ``max_iter``."""
     if backend == "ipopt":
         return {**_IPOPT_QP_OPTIONS, "ipopt.max_iter": max_iter}
-    if backend in (PIQP_FLOOR, PIQP_CONDENSED):
+    if backend in _PIQP_RETRY_SETTINGS:
         options = qp_solver_options("piqp", max_iter)
-        extra = {"reg_lower_limit": 1e-8} if backend == PIQP_FLOOR else {"kkt_solver": "sparse_ldlt_eq_cond"}
-        options["piqp"] = {**options["piqp"], **extra}
+        options["piqp"] = {**options["piqp"], **_PIQP_RETRY_SETTINGS[backend]}
         return options
     options = dict(_QPSOL_OPTIONS[backend])
     options[backend] = {**options[backend], "max_iter": max_iter}
