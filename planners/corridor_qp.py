@@ -90,7 +90,9 @@ PIQP_FLOOR = "piqp_floor"
 PIQP_CONDENSED = "piqp_condensed"
 #: the PIQP settings of each retry, on top of the corridor QP's own
 _PIQP_RETRY_SETTINGS = {PIQP_FLOOR: {"reg_lower_limit": 1e-8}, PIQP_CONDENSED: {"kkt_solver": "sparse_ldlt_eq_cond"}}
-CORRIDOR_BACKENDS = (*QP_BACKENDS, *_PIQP_RETRY_SETTINGS)
+#: the backends of PIQP's own retries (what ``aam-vcg bench`` counts as ``qp_retries``)
+PIQP_RETRY_BACKENDS = tuple(_PIQP_RETRY_SETTINGS)
+CORRIDOR_BACKENDS = (*QP_BACKENDS, *PIQP_RETRY_BACKENDS)
 
 
 def qp_solver_options(backend: str, max_iter: int) -> dict:

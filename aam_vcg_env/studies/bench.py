@@ -48,7 +48,7 @@ import planners
 from aam_vcg_env import scenarios
 from aam_vcg_env.studies.common import code_state
 from planners.allocation import solve_stage1
-from planners.corridor_qp import PIQP_CONDENSED, PIQP_FLOOR
+from planners.corridor_qp import PIQP_RETRY_BACKENDS
 from planners.problem import as_report_multipliers, reported_weights
 from planners.stage1_opti import solve_stage1_opti
 
@@ -115,7 +115,7 @@ def solve_counts(records) -> tuple[float, int, int, int]:
     stage1 = [r for r in records if r.stage == "stage1"]
     fallbacks = sum(r.return_status.startswith("ipopt after") for r in records)
     elastic = sum(int(m) for r in stage1 for m in re.findall(r"(\d+) elastic QPs", r.return_status))
-    retries = sum(r.return_status.startswith((f"{PIQP_FLOOR} after", f"{PIQP_CONDENSED} after")) for r in records)
+    retries = sum(r.return_status.startswith(tuple(f"{b} after" for b in PIQP_RETRY_BACKENDS)) for r in records)
     return _median([r.iterations for r in stage1]), fallbacks, elastic, retries
 
 

@@ -102,19 +102,15 @@ def test_the_qp_neither_floor_solves_solves_with_the_condensed_kkt():
     the bench), the x100 misreporter's Stage-2 QP stalls to the iteration limit at both
     regularization floors; the condensed KKT solves it, so no corridor QP of the allocation falls
     back to IPOPT."""
-    from dataclasses import replace
-
     from aam_vcg_env.studies.bench import bench_multipliers, bench_problem
-    from planners.allocation import allocate
     from planners.problem import as_report_multipliers, reported_weights
+    from planners.transfers import leave_one_out
 
-    full = bench_problem(10)
-    keep = [i for i in range(10) if i != 1]
-    problem = replace(full, agents=tuple(full.agents[i] for i in keep))
-    lam = as_report_multipliers(bench_multipliers(10), 10)[keep]
+    problem = bench_problem(10)
+    lam = as_report_multipliers(bench_multipliers(10), 10)
     weights = [reported_weights(a, lam[i]) for i, a in enumerate(problem.agents)]
     options = planners.MechanismOptions().for_variant("P4")
-    allocation = allocate(problem, weights, "P4", options, planners.SolverCache())
+    allocation = leave_one_out(problem, weights, 1, "P4", options, planners.SolverCache())
     assert allocation.ok, allocation.message
     stage2 = [r for r in allocation.records if r.stage == "stage2"]
     retried = [r for r in stage2 if "after" in r.return_status]
