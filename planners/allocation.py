@@ -23,7 +23,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from planners.corridor_qp import PIQP_CONDENSED, PIQP_FLOOR, CorridorData, CorridorShape
+from planners.corridor_qp import PIQP_RETRY_BACKENDS, CorridorData, CorridorShape
 from planners.cost import trajectory_cost
 from planners.halfspaces import Halfspaces, build_halfspaces, nominal_margins, reconcile_mixing
 from planners.initial_guess import initial_guess
@@ -91,7 +91,7 @@ def corridor_solver(problem: Problem, cache: SolverCache, backend: str, options:
 #: what a failed corridor QP is retried with, in order: PIQP with the regularization floor 1e-8
 #: (:data:`planners.corridor_qp.PIQP_FLOOR`), PIQP with the equality rows condensed in its KKT
 #: matrix (:data:`planners.corridor_qp.PIQP_CONDENSED`), then IPOPT
-QP_RETRIES = {"piqp": (PIQP_FLOOR, PIQP_CONDENSED, "ipopt"), "ipopt": ()}
+QP_RETRIES = {"piqp": (*PIQP_RETRY_BACKENDS, "ipopt"), "ipopt": ()}
 #: the joint QP's: its PIQP has that floor already (:mod:`planners.joint_qp`), so IPOPT directly
 JOINT_QP_RETRIES = {"piqp": ("ipopt",), "ipopt": ()}
 

@@ -108,6 +108,10 @@ def peak_rss_mb() -> float:
     return max(own, children) / 1024
 
 
+#: how a record solved by one of PIQP's retries begins (``piqp_floor after ...``)
+_RETRY_PREFIXES = tuple(f"{backend} after" for backend in PIQP_RETRY_BACKENDS)
+
+
 def solve_counts(records) -> tuple[float, int, int, int]:
     """``(median Stage-1 iterations, IPOPT fallbacks, elastic QPs, PIQP retries)`` of ``records``:
     the fallbacks of Stage 1 (``ipopt after scp``) and of the QPs (``ipopt after piqp...``), the
@@ -115,7 +119,7 @@ def solve_counts(records) -> tuple[float, int, int, int]:
     stage1 = [r for r in records if r.stage == "stage1"]
     fallbacks = sum(r.return_status.startswith("ipopt after") for r in records)
     elastic = sum(int(m) for r in stage1 for m in re.findall(r"(\d+) elastic QPs", r.return_status))
-    retries = sum(r.return_status.startswith(tuple(f"{b} after" for b in PIQP_RETRY_BACKENDS)) for r in records)
+    retries = sum(r.return_status.startswith(_RETRY_PREFIXES) for r in records)
     return _median([r.iterations for r in stage1]), fallbacks, elastic, retries
 
 
