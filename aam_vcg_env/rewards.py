@@ -16,7 +16,7 @@ import numpy as np
 
 import planners
 from planners.cost import trajectory_cost
-from planners.initial_guess import initial_guess
+from planners.stage1.initial_guess import initial_guess
 
 #: statuses whose utilities are used as they are, per ``pivot_failure`` mode
 USABLE_BY_PIVOT_FAILURE = {

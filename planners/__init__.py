@@ -4,13 +4,13 @@ Main entry point: :func:`run` (``planners.run(problem, multipliers, variant="P4"
 """
 
 from planners.errors import ValidationError
-from planners.mechanism import run
+from planners.mechanism.run import run
 from planners.options import VARIANTS, MechanismOptions
 from planners.outcome import SCHEMA, Outcome, check_outcome_identities
 from planners.problem import AgentSpec, Dynamics, Obstacle, Problem, as_report_multipliers
 from planners.safety import SafetyReport, check_safety
 from planners.serialization import problem_from_dict, problem_to_dict
-from planners.solver_cache import SolverCache
+from planners.solvers.cache import SolverCache
 from planners.status import Status
 
 __all__ = [

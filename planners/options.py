@@ -14,7 +14,7 @@ from typing import Any, Literal, get_args, get_type_hints
 import numpy as np
 
 from planners.errors import ValidationError, finite_number
-from planners.passing_orders import check_orders_setting
+from planners.stage1.passing_orders import check_orders_setting
 
 Variant = Literal["P1", "P2", "P3", "P4", "P5", "P6"]
 PivotMode = Literal["pipeline", "best"]
@@ -63,18 +63,18 @@ class MechanismOptions:
             needs) or ``"allocation"`` (``y*`` without agent ``i``: faster, fewer bad local optima,
             but the pivot may then depend on agent ``i``'s own report) or ``"reference"`` (the
             reduced problem's Stage 1 with the public reference types, solved once per scenario,
-            :mod:`planners.reference_starts`: report-independent like ``"cold"``, fewer SCP
+            :mod:`planners.stage1.reference_starts`: report-independent like ``"cold"``, fewer SCP
             iterations once a scenario has been run; its pivots can end in other local optima
             than the cold ones, lower ones where measured).
         qp_backend: ``"piqp"`` (default) or ``"ipopt"`` for every corridor QP.
         tie_break: weight of the Stage-2 / P5 tie-break relative to the scaled cost.
         stage1_solver: ``"scp"`` (default: sequential convex QPs with tangent halfspaces,
-            :mod:`planners.stage1_scp`; falls back to IPOPT from the same guess if a QP fails or
+            :mod:`planners.stage1.scp`; falls back to IPOPT from the same guess if a QP fails or
             it does not settle) or ``"ipopt"`` (the NLP directly); measurements in docs/performance.md.
         workers: processes for the leave-one-out pipelines (1: in this process). Each worker
             builds its own solvers once and keeps them; the numbers are identical. The workers are
             spawned (a script that asks for them needs the usual ``if __name__ == "__main__":``
-            guard) and shut down at exit or by :func:`planners.transfers.shutdown_pools`.
+            guard) and shut down at exit or by :func:`planners.mechanism.transfers.shutdown_pools`.
         inter_sample_safety: enforce safety *between* the samples too (default ``True``;
             docs/reliability.md). Stage 1 keeps the nominal continuous-time curves ``2r + delta``
             apart (and ``r + delta`` from the obstacles) with one separating direction per
@@ -95,7 +95,7 @@ class MechanismOptions:
             Hitting it is the status ``stage1_failed`` (``Maximum_Iterations_Exceeded``).
         qp_max_iter: iteration limit of every corridor / joint QP (PIQP, and IPOPT's fallback).
         stage1_orders: the candidate passing orders Stage 1 starts from
-            (:mod:`planners.passing_orders`): ``"guess"`` (the single documented start), an integer
+            (:mod:`planners.stage1.passing_orders`): ``"guess"`` (the single documented start), an integer
             ``K`` (the landing order, then the ``K - 1`` orders nearest to it) or ``"all"``. The
             pipeline runs from each and the lowest reported social cost wins; leave-one-out runs
             use the induced orders. For P6 it is the set of reference candidates. ``None``

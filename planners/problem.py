@@ -15,6 +15,8 @@ from planners.errors import ValidationError, finite_number
 
 STATE_DIM = 4  # x = [px, py, vx, vy]
 CONTROL_DIM = 2  # u = [ax, ay]
+#: per-agent weights ``(Q, Qf, R)`` (true or reported), in agent order
+Weights = list[tuple[np.ndarray, np.ndarray, np.ndarray]]
 #: largest admissible bound on one agent's (true or reported) cost: double precision overflows at
 #: 1.8e308, and Stage 1 sums the costs of all agents, so weights (times multipliers) whose cost
 #: could exceed this are refused up front instead of turning into inf / NaN inside a solver

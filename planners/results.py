@@ -12,7 +12,7 @@ import numpy as np
 from planners.status import Status
 
 if TYPE_CHECKING:
-    from planners.halfspaces import Halfspaces
+    from planners.geometry.halfspaces import Halfspaces
 
 
 @dataclass(frozen=True)

@@ -329,12 +329,12 @@ def _first_status(status: str, problem: planners.Problem, lam, variant: str, lim
 
 def _pivot_failed_outcome() -> planners.Outcome:
     """compact(3) under P3 at a QP iteration limit a leave-one-out run misses, with no retried orders."""
-    retries = planners.passing_orders.RETRY_ORDERS
-    planners.passing_orders.RETRY_ORDERS = 0
+    retries = planners.stage1.passing_orders.RETRY_ORDERS
+    planners.stage1.passing_orders.RETRY_ORDERS = 0
     try:
         return _first_status("pivot_failed", scenarios.get("compact", n_agents=3), [1, 1, 100], "P3", range(6, 30))
     finally:
-        planners.passing_orders.RETRY_ORDERS = retries
+        planners.stage1.passing_orders.RETRY_ORDERS = retries
 
 
 def _status_route(status: str) -> planners.Outcome:

@@ -47,7 +47,7 @@ from aam_vcg_env.rendering.scene import (
     snapshot_steps,
     tunnel_passage,
 )
-from planners.halfspaces import corridor_rows
+from planners.geometry.halfspaces import corridor_rows
 from planners.outcome import Outcome
 from planners.problem import Problem
 

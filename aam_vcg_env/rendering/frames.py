@@ -24,7 +24,7 @@ from aam_vcg_env.rendering.scene import (
     scene_box,
     tunnel_passage,
 )
-from planners.halfspaces import corridor_rows
+from planners.geometry.halfspaces import corridor_rows
 from planners.outcome import Outcome
 from planners.problem import Problem
 

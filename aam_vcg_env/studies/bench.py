@@ -18,10 +18,10 @@ misreports x100 as in the paper's nominal case, and for each variant asked for:
   (the allocation's and the leave-one-out ones); ``fallbacks``: IPOPT fallbacks (of the SCP Stage
   1 and of every corridor and joint QP) plus elastic QPs over all timed runs (``ipopt_fallbacks``
   and ``elastic_qps`` separately); ``qp_retries``: corridor QPs that PIQP solved only on a retry
-  (the higher regularization floor or the condensed KKT; ``planners.allocation.QP_RETRIES``);
+  (the higher regularization floor or the condensed KKT; ``planners.mechanism.allocation.QP_RETRIES``);
   ``peak_rss_mb``: the peak resident memory of the process (and of its worker processes) after
   the timed runs, before the baseline;
-- ``baseline_stage1_s``: the Opti baseline of the same Stage 1 (``planners.stage1_opti``), and
+- ``baseline_stage1_s``: the Opti baseline of the same Stage 1 (``planners.baselines.opti_stage1``), and
   ``stage1_objective_gap``: ``(J_fast - J_baseline) / |J_baseline|`` (negative: fast is better);
   both compare like with like: the baseline has no inter-sample rows, so they use a Stage 1 of the
   fast solver with the paper's sampled-only rows (``stage1_sampled_s``, one solve), while
@@ -47,10 +47,10 @@ import numpy as np
 import planners
 from aam_vcg_env import scenarios
 from aam_vcg_env.studies.common import code_state
-from planners.allocation import solve_stage1
-from planners.corridor_qp import PIQP_RETRY_BACKENDS
+from planners.baselines.opti_stage1 import solve_stage1_opti
+from planners.corridors.corridor_qp import PIQP_RETRY_BACKENDS
 from planners.problem import as_report_multipliers, reported_weights
-from planners.stage1_opti import solve_stage1_opti
+from planners.stage1.solve import solve_stage1
 
 #: the paper's Table I (central time, agent-level time, seconds) by agent count
 PAPER_TABLE_I = {3: (147.08, 2.26), 4: (347.4, 2.30), 5: (924.0, 2.34)}

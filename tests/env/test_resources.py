@@ -28,7 +28,7 @@ import pytest
 
 import aam_vcg_env
 import planners
-from planners.solver_cache import default_cache
+from planners.solvers.cache import default_cache
 
 STATUS = Path("/proc/self/status")
 pytestmark = pytest.mark.skipif(not STATUS.exists(), reason="RSS is read from /proc/self/status (Linux)")

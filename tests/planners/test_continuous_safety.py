@@ -33,14 +33,8 @@ from hypothesis import strategies as st
 import planners
 from aam_vcg_env.rendering.tables import outcome_summary
 from planners import scenarios
-from planners.safety import (
-    bezier_control_points,
-    bezier_min_norm,
-    check_safety,
-    continuous_margins,
-    hull_distance,
-    separating_direction,
-)
+from planners.geometry.bezier import bezier_control_points, bezier_min_norm, hull_distance, separating_direction
+from planners.safety import check_safety, continuous_margins
 
 TOL = 1e-6
 coordinate = st.floats(-5.0, 5.0, allow_nan=False)

@@ -1,4 +1,4 @@
-"""planners.corridor_qp: the fixed-split corridor QP (final re-solve, execution) is the same
+"""planners.corridors.corridor_qp: the fixed-split corridor QP (final re-solve, execution) is the same
 problem as the corridor QP with ``mu`` held by equal bounds, written without those variables."""
 
 from __future__ import annotations
@@ -8,8 +8,8 @@ import pytest
 
 import planners
 from planners import scenarios
-from planners.corridor_qp import CorridorData, CorridorQP, CorridorShape
-from planners.halfspaces import build_halfspaces
+from planners.corridors.corridor_qp import CorridorData, CorridorQP, CorridorShape
+from planners.geometry.halfspaces import build_halfspaces
 
 
 def nominal_case(inter_sample: bool = False):

@@ -8,13 +8,13 @@ import pytest
 
 import planners
 from planners import scenarios
-from planners.allocation import solve_stage1
-from planners.initial_guess import initial_guess
-from planners.passing_orders import candidate_orders
+from planners.baselines.opti_stage1 import solve_stage1_opti
 from planners.problem import as_report_multipliers, reported_weights
 from planners.results import TrajectorySet
 from planners.safety import check_safety, pairwise_min_distance
-from planners.stage1_opti import solve_stage1_opti
+from planners.stage1.initial_guess import initial_guess
+from planners.stage1.passing_orders import candidate_orders
+from planners.stage1.solve import solve_stage1
 
 
 @pytest.fixture(scope="module")

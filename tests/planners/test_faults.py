@@ -256,7 +256,7 @@ def test_execution_failure_in_the_environment():
 def no_order_retries(monkeypatch):
     """A failed leave-one-out run normally retries further passing orders before its pivot fails;
     with none left to try, an iteration limit reaches ``pivot_failed`` again."""
-    monkeypatch.setattr(planners.passing_orders, "RETRY_ORDERS", 0)
+    monkeypatch.setattr(planners.stage1.passing_orders, "RETRY_ORDERS", 0)
 
 
 def pivot_failure_limit() -> int:
@@ -289,7 +289,7 @@ def test_pivot_failure_falls_back_to_zero_transfer(no_order_retries):
 def test_a_failed_pivot_retries_other_passing_orders(monkeypatch):
     """At the limit where the induced order's leave-one-out run fails, the retry from the nearest
     other orders finds a pivot: the agent keeps its transfer instead of silently playing P1."""
-    monkeypatch.setattr(planners.passing_orders, "RETRY_ORDERS", 0)
+    monkeypatch.setattr(planners.stage1.passing_orders, "RETRY_ORDERS", 0)
     limit = pivot_failure_limit()
     failed = planners.run(COMPACT3, scenarios.nominal_multipliers(3), "P3", qp_max_iter=limit).failed_pivots
     monkeypatch.undo()

@@ -1,4 +1,4 @@
-"""Corridor geometry of ``planners.halfspaces`` (DESIGN section 3, "Halfspaces" and "Obstacle halfspaces").
+"""Corridor geometry of ``planners.geometry.halfspaces`` (DESIGN section 3, "Halfspaces" and "Obstacle halfspaces").
 
 Pure numpy: no solver runs except in the last test, which checks a real (compact) allocation.
 The geometric facts pinned here:
@@ -20,7 +20,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import planners
-from planners.halfspaces import build_halfspaces, corridor_radius, corridor_rows, reconcile_mixing
+from planners.geometry.halfspaces import build_halfspaces, corridor_radius, corridor_rows, reconcile_mixing
 from planners.safety import pairwise_min_distance
 
 SETTINGS = settings(max_examples=60, deadline=None)

@@ -12,7 +12,7 @@ import pytest
 
 import planners
 from planners import scenarios
-from planners.allocation import CALLS_PER_PIPELINE
+from planners.mechanism.allocation import CALLS_PER_PIPELINE
 
 #: central calls on the nominal N = 3 case, counted as the paper does
 EXPECTED_CALLS = {"P1": 5, "P2": 4, "P3": 8, "P4": 17, "P5": 12, "P6": 13}  # P6: K (N + 1) + 1, K = 3 orders reached

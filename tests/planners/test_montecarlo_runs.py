@@ -13,7 +13,7 @@ from conftest import DEFAULT_MC_SEEDS, SLOW_MC_SEEDS, montecarlo_case
 
 import planners
 from planners import scenarios
-from planners.allocation import costs_of
+from planners.mechanism.allocation import costs_of
 from planners.problem import reported_weights
 from planners.results import TrajectorySet
 from planners.safety import check_safety, obstacle_clearance, pairwise_min_distance

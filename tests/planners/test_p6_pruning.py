@@ -1,4 +1,4 @@
-"""P6's pruning (planners.strategyproof): the relaxed bounds are below every candidate's joint
+"""P6's pruning (planners.mechanism.strategyproof): the relaxed bounds are below every candidate's joint
 optimum, and skipping the candidates they rule out leaves the outcome bit for bit as the full
 enumeration's."""
 
@@ -10,11 +10,12 @@ import numpy as np
 import pytest
 
 import planners
-from planners import scenarios, strategyproof
-from planners.allocation import costs_of, solve_joint_qp
+from planners import scenarios
+from planners.mechanism import strategyproof
+from planners.mechanism.allocation import costs_of, solve_joint_qp
+from planners.mechanism.strategyproof import allocate_in_range, reference_range, relaxed_cost_bound
 from planners.problem import reported_weights
-from planners.solver_cache import SolverCache
-from planners.strategyproof import allocate_in_range, reference_range, relaxed_cost_bound
+from planners.solvers.cache import SolverCache
 
 PROFILES = ([1.0, 1.0, 1.0], [1.0, 4.0, 0.5], [(10.0, 0.1), (1.0, 1.0), (1.0, 1.0)], [100.0, 1.0, 1.0])
 #: the outcome JSON keys compared (every number of the run; not the timings or the solver records)

@@ -1,4 +1,4 @@
-"""Candidate passing orders (planners.passing_orders), ordered starts and the order search."""
+"""Candidate passing orders (planners.stage1.passing_orders), ordered starts and the order search."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import pytest
 
 import planners
 from planners import scenarios
-from planners.initial_guess import bottleneck_point, initial_guess
-from planners.passing_orders import (
+from planners.stage1.initial_guess import bottleneck_point, initial_guess
+from planners.stage1.passing_orders import (
     MAX_ALL_AGENTS,
     candidate_orders,
     induced_orders,

@@ -1,4 +1,4 @@
-"""The retries of the corridor and joint QPs (planners.allocation.with_fallbacks): PIQP with the
+"""The retries of the corridor and joint QPs (planners.mechanism.allocation.with_fallbacks): PIQP with the
 regularization floor 1e-8, PIQP with the equality rows condensed in its KKT matrix, then IPOPT."""
 
 from __future__ import annotations
@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import planners
-from planners.allocation import QP_RETRIES, with_fallbacks
-from planners.corridor_qp import PIQP_CONDENSED, PIQP_FLOOR
+from planners.corridors.corridor_qp import PIQP_CONDENSED, PIQP_FLOOR
+from planners.mechanism.allocation import QP_RETRIES, with_fallbacks
 from planners.results import SolveRecord
 
 
@@ -103,8 +103,8 @@ def test_the_qp_neither_floor_solves_solves_with_the_condensed_kkt():
     regularization floors; the condensed KKT solves it, so no corridor QP of the allocation falls
     back to IPOPT."""
     from aam_vcg_env.studies.bench import bench_multipliers, bench_problem
+    from planners.mechanism.transfers import leave_one_out
     from planners.problem import as_report_multipliers, reported_weights
-    from planners.transfers import leave_one_out
 
     problem = bench_problem(10)
     lam = as_report_multipliers(bench_multipliers(10), 10)

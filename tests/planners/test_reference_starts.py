@@ -1,4 +1,4 @@
-"""``loo_guess="reference"`` (planners.reference_starts): the leave-one-out runs start at the
+"""``loo_guess="reference"`` (planners.stage1.reference_starts): the leave-one-out runs start at the
 reduced problem's public-reference Stage 1, solved once per scenario; the pivot still ignores
 the agent's own report, and a failed reference solve falls back to the cold start exactly."""
 
@@ -10,12 +10,13 @@ import numpy as np
 import pytest
 
 import planners
-from planners import reference_starts, scenarios
-from planners.allocation import solve_stage1
-from planners.initial_guess import initial_guess
+from planners import scenarios
 from planners.problem import reference_type
 from planners.results import TrajectorySet
-from planners.solver_cache import SolverCache
+from planners.solvers.cache import SolverCache
+from planners.stage1 import reference_starts
+from planners.stage1.initial_guess import initial_guess
+from planners.stage1.solve import solve_stage1
 
 COMPACT3 = scenarios.get("compact", n_agents=3)
 

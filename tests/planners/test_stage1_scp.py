@@ -8,12 +8,12 @@ import pytest
 
 import planners
 from planners import scenarios
-from planners.initial_guess import initial_guess
 from planners.problem import reported_weights
 from planners.results import TrajectorySet
 from planners.safety import pairwise_min_distance
-from planners.stage1 import CentralShape, central_start
-from planners.stage1_scp import CentralSCP, SCPSettings
+from planners.stage1.initial_guess import initial_guess
+from planners.stage1.nlp import CentralShape, central_start
+from planners.stage1.scp import CentralSCP, SCPSettings
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""P6 (planners.strategyproof): truth is dominant up to the QP tolerance, transfers are >= 0.
+"""P6 (planners.mechanism.strategyproof): truth is dominant up to the QP tolerance, transfers are >= 0.
 
 The tolerance: each candidate is a convex QP solved by PIQP to ``eps_abs = 1e-9`` on the cost
 normalized to one, and the tie-break moves the optimum by at most ``tie_break / 4 = 2.5e-7`` of
@@ -14,9 +14,9 @@ from hypothesis import strategies as st
 
 import planners
 from planners import scenarios
+from planners.mechanism.strategyproof import ReferenceRange, allocate_in_range, reference_range
 from planners.problem import reported_weights
-from planners.solver_cache import SolverCache
-from planners.strategyproof import ReferenceRange, allocate_in_range, reference_range
+from planners.solvers.cache import SolverCache
 
 IC_RTOL = 1e-6
 SCALAR = (0.1, 0.3, 3.0, 10.0, 100.0)

@@ -14,8 +14,8 @@ import pytest
 from conftest import far_lanes_problem, lq_optimum, swap_problem
 
 import planners
-from planners.allocation import CALLS_PER_PIPELINE
-from planners.transfers import PIVOT_SOURCES
+from planners.mechanism.allocation import CALLS_PER_PIPELINE
+from planners.mechanism.transfers import PIVOT_SOURCES
 
 WITH_TRANSFERS = ("P2", "P3", "P4", "P5")
 

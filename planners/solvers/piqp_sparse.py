@@ -40,7 +40,7 @@ class PiqpQP:
     """One PIQP sparse solver with fixed settings, re-``setup()`` only when the pattern changes.
 
     ``reg_lower_limit`` is PIQP's regularization floor (PIQP's default is 1e-10; see
-    :mod:`planners.stage1_scp` for why the SCP raises it)."""
+    :mod:`planners.stage1.scp` for why the SCP raises it)."""
 
     def __init__(self, eps: float, max_iter: int = 500, reg_lower_limit: float = 1e-8, kkt: str = "sparse_ldlt"):
         if kkt not in KKT_SOLVERS:

@@ -1,13 +1,13 @@
 """P6: strategyproof by construction, a maximal-in-range VCG mechanism (DESIGN section 3b).
 
-1. *Range.* For every candidate passing order ``k`` (:mod:`planners.passing_orders`, option
+1. *Range.* For every candidate passing order ``k`` (:mod:`planners.stage1.passing_orders`, option
    ``stage1_orders``), Stage 1 is solved with the agents' **public reference types**
    (:func:`planners.problem.reference_type`; default the paper's nominal ``Q``, ``Qf = Q``, ``R``),
    never with the reports, from order ``k``'s start. Its halfspace library (section 3) with every
    ``mu_ij,t`` free in ``[r_c/d, 1 - r_c/d]`` is candidate ``k``. The range depends on the scenario
    alone: it is built once per scenario and kept in the :class:`planners.SolverCache`. Starts
    whose reference solve fails are left out, and so are references that pass the bottleneck in
-   the same order as another one (:func:`planners.passing_orders.realized_order`): of those only
+   the same order as another one (:func:`planners.stage1.passing_orders.realized_order`): of those only
    the lowest reference objective stays, at the place of the first. Both depend on the scenario
    alone, so the range stays report-independent, with one candidate per passing order reached.
 2. *Allocation.* For each candidate, P5's joint convex QP over all trajectories and all ``mu``
@@ -51,8 +51,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from planners.allocation import (
-    Weights,
+from planners.geometry.halfspaces import Halfspaces, build_halfspaces
+from planners.mechanism.allocation import (
     costs_of,
     final_resolve_failure,
     fixed_split_plan,
@@ -60,16 +60,15 @@ from planners.allocation import (
     nominal_gap_failure,
     solve_in_corridors,
     solve_joint_qp,
-    solve_stage1,
 )
-from planners.halfspaces import Halfspaces, build_halfspaces
-from planners.initial_guess import initial_guess
 from planners.options import MechanismOptions
-from planners.passing_orders import Order, candidate_orders, realized_order
-from planners.problem import Problem, reference_type
+from planners.problem import Problem, Weights, reference_type
 from planners.results import Allocation, SolveRecord, TrajectorySet
 from planners.serialization import scenario_digest
-from planners.solver_cache import SolverCache
+from planners.solvers.cache import SolverCache
+from planners.stage1.initial_guess import initial_guess
+from planners.stage1.passing_orders import Order, candidate_orders, realized_order
+from planners.stage1.solve import solve_stage1
 from planners.status import Status
 
 #: a candidate whose lower bound exceeds the best reported social cost so far by more than this

@@ -25,7 +25,7 @@ def dynamics_rows(z: ca.SX, state_index: np.ndarray, control_index: np.ndarray, 
 
 def bezier_points(z: ca.SX, state_index: np.ndarray, k: int, dt: float) -> list[ca.SX]:
     """The control points ``p_k, p_k + dt/2 v_k, p_{k+1}`` of interval ``k`` of one agent (its
-    position on the interval is the quadratic Bezier curve they span, :mod:`planners.safety`)."""
+    position on the interval is the quadratic Bezier curve they span, :mod:`planners.geometry.bezier`)."""
     x_k = select(z, state_index[k])
     return [x_k[:2], x_k[:2] + 0.5 * dt * x_k[2:], select(z, state_index[k + 1, :2])]
 

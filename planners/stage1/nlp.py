@@ -15,7 +15,7 @@ the relative curve ``Q^m = P_j^m - P_i^m`` of a pair and its midpoint ``w = (Q0 
 so the whole relative curve lies in the halfspace ``{q : n'q >= 2r + delta}``, ``n = w/||w||``
 (a Bezier curve stays in the convex hull of its control points), hence ``||q(t)|| >= 2r + delta``
 for every ``t``. Obstacles likewise with ``R^m = P_i^m - c_o`` and ``rho_o + r + delta``. These are
-also the nominal margins the inter-sample corridor rows (:mod:`planners.halfspaces`) need to
+also the nominal margins the inter-sample corridor rows (:mod:`planners.geometry.halfspaces`) need to
 contain the nominal trajectory for every bounded split.
 
 The solver is built once per shape ``(N, T, n_obstacles, dt)`` and reused: weights, goals
@@ -30,12 +30,12 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from planners.bounds import trajectory_bounds
 from planners.cost import trajectory_cost
-from planners.layout import TrajectoryLayout
 from planners.problem import Dynamics, Problem
 from planners.results import SolveRecord, Stage1Result, TrajectorySet
-from planners.symbolic import (
+from planners.solvers.bounds import trajectory_bounds
+from planners.solvers.layout import TrajectoryLayout
+from planners.solvers.symbolic import (
     bezier_points,
     dynamics_rows,
     flatten_weights,

@@ -6,8 +6,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from planners.layout import TrajectoryLayout
 from planners.problem import AgentSpec, Dynamics
+from planners.solvers.layout import TrajectoryLayout
 
 
 def trajectory_bounds(

@@ -16,7 +16,7 @@ initial guess leads to. The guess is documented and depends on the problem data 
    the inflated boundary (this moves a path that grazes a wall into the opening);
 3. velocities and controls are the finite differences of the positions, clipped to the bounds.
 
-**A start per passing order** (``order`` given, :mod:`planners.passing_orders`). The landing-rank
+**A start per passing order** (``order`` given, :mod:`planners.stage1.passing_orders`). The landing-rank
 stagger above does not decide who passes the tunnel first when the agents' distances differ (a
 short path crosses the middle early whatever its rank), so an ordered start times the crossing
 instead. The *bottleneck point* ``b`` is the mean of the obstacle centres (the tunnel's middle;

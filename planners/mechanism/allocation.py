@@ -11,7 +11,7 @@ variant. Variants differ only in how the split ``mu*`` is chosen:
 Every variant but P2 then re-solves each agent's QP with ``mu*`` fixed: the allocation ``y*``.
 :func:`allocate` runs the pipeline from each candidate passing order and keeps the best.
 
-Over 350 lines: the stages, the checks they share with P6 (:mod:`planners.strategyproof`) and the
+Over 350 lines: the stages, the checks they share with P6 (:mod:`planners.mechanism.strategyproof`) and the
 pipeline that chains them are one unit; split, the pipeline would import each piece back.
 """
 
@@ -23,21 +23,19 @@ from dataclasses import replace
 
 import numpy as np
 
-from planners.corridor_qp import PIQP_RETRY_BACKENDS, CorridorData, CorridorShape
+from planners.corridors.corridor_qp import PIQP_RETRY_BACKENDS, CorridorData, CorridorShape
+from planners.corridors.joint_qp import JointShape
 from planners.cost import trajectory_cost
-from planners.halfspaces import Halfspaces, build_halfspaces, nominal_margins, reconcile_mixing
-from planners.initial_guess import initial_guess
-from planners.joint_qp import JointShape
+from planners.geometry.halfspaces import Halfspaces, build_halfspaces, nominal_margins, reconcile_mixing
 from planners.options import MechanismOptions
-from planners.passing_orders import Order, candidate_orders
-from planners.problem import Problem
-from planners.results import AgentPlan, Allocation, SolveRecord, Stage1Result, TrajectorySet
+from planners.problem import Problem, Weights
+from planners.results import AgentPlan, Allocation, SolveRecord, TrajectorySet
 from planners.safety import pairwise_min_distance
-from planners.solver_cache import SolverCache
-from planners.stage1 import CentralShape
+from planners.solvers.cache import SolverCache
+from planners.stage1.initial_guess import initial_guess
+from planners.stage1.passing_orders import Order, candidate_orders
+from planners.stage1.solve import solve_stage1
 from planners.status import Status
-
-Weights = list[tuple[np.ndarray, np.ndarray, np.ndarray]]
 
 #: central calls per pipeline run, counted as the paper does (N = agents in that run)
 CALLS_PER_PIPELINE = {
@@ -50,38 +48,6 @@ CALLS_PER_PIPELINE = {
 
 
 # -- stages --------------------------------------------------------------------------------------
-def solve_stage1(
-    problem: Problem,
-    weights: Weights,
-    cache: SolverCache,
-    guess: TrajectorySet | None = None,
-    solver: str = "ipopt",
-    inter_sample: bool = False,
-    max_iter: int = 3000,
-) -> Stage1Result:
-    """Stage 1 from the documented deterministic guess (or the one given).
-
-    ``solver="scp"`` tries the sequential convex solver first and falls back to IPOPT from
-    SCP's last feasible iterate when it fails (the record then says ``ipopt after scp: ...``).
-    ``inter_sample`` selects the continuous-time separation rows; ``max_iter`` is IPOPT's
-    iteration limit.
-    """
-    dims = (problem.n_agents, problem.horizon, len(problem.obstacles), problem.dynamics.dt)
-    shape = CentralShape(*dims, inter_sample=inter_sample, max_iter=max_iter)
-    start = guess if guess is not None else TrajectorySet(*initial_guess(problem))
-    if solver == "scp":
-        result = cache.central_scp(CentralShape(*dims, inter_sample=inter_sample)).solve(problem, weights, start)
-        if result.record.success:
-            return result
-        # IPOPT starts where SCP stopped (its last feasible iterate, or the guess when it had
-        # none), so a fallback does not leave the passing order SCP was in
-        fallback = cache.central(shape).solve(problem, weights, result.trajectories)
-        status = f"ipopt after scp ({result.record.return_status}): {fallback.record.return_status}"
-        record = replace(fallback.record, return_status=status, seconds=fallback.record.seconds + result.record.seconds)
-        return replace(fallback, record=record)
-    return cache.central(shape).solve(problem, weights, start)
-
-
 def corridor_solver(problem: Problem, cache: SolverCache, backend: str, options: MechanismOptions, fixed: bool):
     """The agent-level corridor QP of ``problem``'s shape from ``cache`` (``fixed``: ``mu`` a parameter)."""
     dims = (problem.horizon, problem.n_agents - 1, len(problem.obstacles), problem.dynamics.dt, backend)
@@ -89,10 +55,10 @@ def corridor_solver(problem: Problem, cache: SolverCache, backend: str, options:
 
 
 #: what a failed corridor QP is retried with, in order: PIQP with the regularization floor 1e-8
-#: (:data:`planners.corridor_qp.PIQP_FLOOR`), PIQP with the equality rows condensed in its KKT
-#: matrix (:data:`planners.corridor_qp.PIQP_CONDENSED`), then IPOPT
+#: (:data:`planners.corridors.corridor_qp.PIQP_FLOOR`), PIQP with the equality rows condensed in its KKT
+#: matrix (:data:`planners.corridors.corridor_qp.PIQP_CONDENSED`), then IPOPT
 QP_RETRIES = {"piqp": (*PIQP_RETRY_BACKENDS, "ipopt"), "ipopt": ()}
-#: the joint QP's: its PIQP has that floor already (:mod:`planners.joint_qp`), so IPOPT directly
+#: the joint QP's: its PIQP has that floor already (:mod:`planners.corridors.joint_qp`), so IPOPT directly
 JOINT_QP_RETRIES = {"piqp": ("ipopt",), "ipopt": ()}
 
 
@@ -315,7 +281,7 @@ def allocate(
     """Run the allocation pipeline of ``variant`` for reported ``weights`` from every candidate
     passing order and keep the best (section 3b of DESIGN).
 
-    ``orders`` defaults to :func:`planners.passing_orders.candidate_orders` of
+    ``orders`` defaults to :func:`planners.stage1.passing_orders.candidate_orders` of
     ``options.stage1_orders`` (a leave-one-out run passes the induced orders). The whole pipeline
     runs from each order's start and the candidate with the lowest final *reported social cost*
     ``sum_i J_i(y*, theta~_i)`` wins, ties to the earlier candidate: that is the quantity the
@@ -323,7 +289,7 @@ def allocate(
     beside it (a lower Stage-1 objective did not always give a lower final cost when measured).
     With a ``guess`` (``loo_guess="allocation"``) the pipeline runs once from it. ``start_of(order)``
     is Stage 1's start for each order (default: the order's documented guess; a leave-one-out run
-    with ``loo_guess="reference"`` passes :func:`planners.reference_starts.reference_start`).
+    with ``loo_guess="reference"`` passes :func:`planners.stage1.reference_starts.reference_start`).
     """
     if guess is not None:
         return allocate_from(problem, weights, variant, options, cache, guess)

@@ -1,7 +1,7 @@
 """Stage 1 written the straightforward way: CasADi ``Opti``, rebuilt for every call, cold start.
 
 This is how a reader of the paper would first code the central NLP, and it is the baseline
-the benchmarks time side by side with :class:`planners.stage1.CentralNLP` (the same problem
+the benchmarks time side by side with :class:`planners.stage1.nlp.CentralNLP` (the same problem
 built once per shape, parametrized, and started from the documented guess). Same constraints,
 same IPOPT tolerances (IPOPT's defaults otherwise); the start is the straight line from start to goal, as a cold start.
 
@@ -21,7 +21,7 @@ import numpy as np
 from planners.cost import trajectory_cost
 from planners.problem import Problem
 from planners.results import SolveRecord, Stage1Result, TrajectorySet
-from planners.stage1 import ACCEPTED_STATUSES
+from planners.stage1.nlp import ACCEPTED_STATUSES
 
 #: IPOPT as a reader would call it: the same tolerances, otherwise IPOPT's defaults
 BASELINE_IPOPT_OPTIONS = {"print_level": 0, "sb": "yes", "tol": 1e-8, "constr_viol_tol": 1e-8, "max_iter": 3000}

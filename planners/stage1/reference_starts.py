@@ -18,14 +18,14 @@ best-response search), not in a study that runs each scenario once or twice.
 
 from __future__ import annotations
 
-from planners.allocation import solve_stage1
-from planners.initial_guess import initial_guess
 from planners.options import MechanismOptions
-from planners.passing_orders import Order
 from planners.problem import Problem, reference_type
 from planners.results import TrajectorySet
 from planners.serialization import scenario_digest
-from planners.solver_cache import SolverCache
+from planners.solvers.cache import SolverCache
+from planners.stage1.initial_guess import initial_guess
+from planners.stage1.passing_orders import Order
+from planners.stage1.solve import solve_stage1
 
 
 def start_key(problem: Problem, order: Order | None, options: MechanismOptions) -> str:

@@ -13,10 +13,10 @@ inner convex approximation of the feasible set (the convex-concave procedure). E
 therefore returns a trajectory that satisfies the *original* constraints, the cost decreases
 monotonically from the first feasible iterate, and the fixed points are KKT points of the
 Stage-1 NLP (Lipp and Boyd 2016; Morgan, Chung and Hadaegh 2014 use it for swarms). Same
-interface as :class:`planners.stage1.CentralNLP`.
+interface as :class:`planners.stage1.nlp.CentralNLP`.
 
 With ``shape.inter_sample`` the sampled rows are replaced by inter-sample rows (see
-:mod:`planners.stage1`): each interval's relative Bezier control points must lie beyond
+:mod:`planners.stage1.nlp`): each interval's relative Bezier control points must lie beyond
 ``2r + delta`` along one direction, the best separating direction *at the iterate* (fixed per
 QP, not linearized). Any fixed direction certifies the interval, so this is again an inner
 approximation: the iterates stay continuous-time separated and the cost decreases; the fixed
@@ -24,7 +24,7 @@ points need not be KKT points of the NLP's form (whose direction is the curve's 
 
 **Screening (check-and-add).** In a queue only neighbours come close, yet there are
 ``N(N-1)/2`` pairs at every step. Each QP carries only the rows of the items (pair or obstacle,
-step; :mod:`planners.scp_rows`) whose margin at ``z^l`` is at most ``screen_margin``; after the
+step; :mod:`planners.stage1.rows`) whose margin at ``z^l`` is at most ``screen_margin``; after the
 QP every item's row (linearized at ``z^l``) is evaluated at the solution, the violated ones are
 added and the QP is solved again. The accepted QP solution therefore satisfies *every* row of the
 full QP, so it is the full QP's solution (optimal for a relaxation and feasible for the original)
@@ -35,8 +35,8 @@ slide along the current normal). Any unit direction gives an inner approximation
 phase a trial QP uses the directions at an extrapolated point and is kept only if it lowers the
 cost (:class:`SCPSettings`).
 
-The matrices are built numerically (:mod:`planners.central_qp`) and the QPs are solved through
-PIQP's own API (:mod:`planners.piqp_qp`), which keeps its setup while the row set is unchanged.
+The matrices are built numerically (:mod:`planners.stage1.matrices`) and the QPs are solved through
+PIQP's own API (:mod:`planners.solvers.piqp_sparse`), which keeps its setup while the row set is unchanged.
 """
 
 from __future__ import annotations
@@ -48,14 +48,14 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from planners.bounds import trajectory_bounds
-from planners.central_qp import cost_matrices, dynamics_matrix
-from planners.layout import TrajectoryLayout
-from planners.piqp_qp import PiqpQP, QPSolution
 from planners.problem import Problem
 from planners.results import SolveRecord, Stage1Result, TrajectorySet
-from planners.scp_rows import SeparationRows
-from planners.stage1 import CentralShape, total_cost
+from planners.solvers.bounds import trajectory_bounds
+from planners.solvers.layout import TrajectoryLayout
+from planners.solvers.piqp_sparse import PiqpQP, QPSolution
+from planners.stage1.matrices import cost_matrices, dynamics_matrix
+from planners.stage1.nlp import CentralShape, total_cost
+from planners.stage1.rows import SeparationRows
 
 # PIQP's regularization floor 1e-8 instead of its 1e-10: the separation rows of consecutive steps
 # are nearly parallel and a x100 report scales the Hessian unevenly, and with the default floor

@@ -1,6 +1,6 @@
 """The convex part of the central Stage-1 problem as sparse numbers (no symbolic build).
 
-With ``z`` in :class:`planners.layout.TrajectoryLayout` order and a cost scale ``c``:
+With ``z`` in :class:`planners.solvers.layout.TrajectoryLayout` order and a cost scale ``c``:
 
     c sum_i J_i(z) = 1/2 z'Pz + q'z + const,
     P = 2c blkdiag(Q~_i (states k < T), Qf~_i (k = T), R~_i (controls)),   q = -P [goal_i at the states]
@@ -13,8 +13,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from planners.layout import TrajectoryLayout
 from planners.problem import Dynamics, Problem
+from planners.solvers.layout import TrajectoryLayout
 
 
 def _blocks(rows: np.ndarray, cols: np.ndarray, block: np.ndarray) -> tuple[np.ndarray, ...]:

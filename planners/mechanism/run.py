@@ -6,17 +6,17 @@ import time
 
 import numpy as np
 
-from planners.allocation import allocate, costs_of, solve_in_corridors
 from planners.errors import ValidationError
+from planners.mechanism.allocation import allocate, costs_of, solve_in_corridors
+from planners.mechanism.strategyproof import allocate_in_range, reference_range
+from planners.mechanism.transfers import clarke_pivot_transfers, submit_leave_one_out
 from planners.options import MechanismOptions, check_variant
 from planners.outcome import Outcome
 from planners.problem import COST_LIMIT, Problem, as_report_multipliers, cost_bound, reported_weights
 from planners.results import Allocation, TrajectorySet
 from planners.safety import SafetyReport, check_safety
-from planners.solver_cache import SolverCache, default_cache
+from planners.solvers.cache import SolverCache, default_cache
 from planners.status import Status
-from planners.strategyproof import allocate_in_range, reference_range
-from planners.transfers import clarke_pivot_transfers, submit_leave_one_out
 
 
 def run(
@@ -59,7 +59,7 @@ def run(
     true_weights = [(a.Q, a.Qf, a.R) for a in problem.agents]
     reported = [reported_weights(a, lam[i]) for i, a in enumerate(problem.agents)]
     loo_futures = submit_leave_one_out(problem, reported, variant, opts)  # None unless workers > 1
-    if variant == "P6":  # the allocation over the scenario's reference range (planners.strategyproof)
+    if variant == "P6":  # the allocation over the scenario's reference range (planners.mechanism.strategyproof)
         allocation = allocate_in_range(problem, reported, reference_range(problem, opts, cache), opts, cache)
     else:
         allocation = allocate(problem, reported, variant, opts, cache)

@@ -17,15 +17,15 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from planners.allocation import Weights, allocate, merged
+from planners.mechanism.allocation import allocate, merged
+from planners.mechanism.strategyproof import allocate_in_range, reference_range
 from planners.options import MechanismOptions
-from planners.passing_orders import candidate_orders, induced_orders, retry_orders
-from planners.problem import Problem
-from planners.reference_starts import reference_start
+from planners.problem import Problem, Weights
 from planners.results import Allocation, Transfers
-from planners.solver_cache import SolverCache, default_cache
+from planners.solvers.cache import SolverCache, default_cache
+from planners.stage1.passing_orders import candidate_orders, induced_orders, retry_orders
+from planners.stage1.reference_starts import reference_start
 from planners.status import Status
-from planners.strategyproof import allocate_in_range, reference_range
 
 #: where agent i's pivot cost came from
 PIVOT_SOURCES = ("pipeline", "allocation", "fallback")
@@ -44,10 +44,10 @@ def leave_one_out(
 
     With ``options.loo_guess == "allocation"`` Stage 1 starts from ``allocation`` without the agent.
     Otherwise it searches the orders the full problem's candidates induce on the others
-    (:func:`planners.passing_orders.induced_orders`); if every one fails, it tries
-    :data:`planners.passing_orders.RETRY_ORDERS` further nearest orders before giving up. Each
+    (:func:`planners.stage1.passing_orders.induced_orders`); if every one fails, it tries
+    :data:`planners.stage1.passing_orders.RETRY_ORDERS` further nearest orders before giving up. Each
     order's start is its documented guess (``"cold"``) or the reduced problem's public-reference
-    Stage 1 from it (``"reference"``, :mod:`planners.reference_starts`). All of them depend on the
+    Stage 1 from it (``"reference"``, :mod:`planners.stage1.reference_starts`). All of them depend on the
     scenario only, so the pivot ignores ``agent``'s report.
     """
     loo_weights = [w for j, w in enumerate(weights) if j != agent]

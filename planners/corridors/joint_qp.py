@@ -8,7 +8,7 @@
 
 With ``inter_sample=True`` both agents of every pair also keep the three Bezier control points
 of each interval on their side of the moving split plane, and every agent its control points
-outside the obstacles (the inter-sample rows of :mod:`planners.halfspaces`).
+outside the obstacles (the inter-sample rows of :mod:`planners.geometry.halfspaces`).
 
 It is the social optimum over the corridors of this Stage 1, so its reported social cost is
 never above P4's (whose reconciled split is one feasible point). The tie-break ``w`` (tiny)
@@ -24,14 +24,14 @@ from itertools import combinations
 import casadi as ca
 import numpy as np
 
-from planners.bounds import trajectory_bounds
-from planners.corridor_qp import PIQP_FLOOR, QP_BACKENDS, qp_solver_options
+from planners.corridors.corridor_qp import PIQP_FLOOR, QP_BACKENDS, qp_solver_options
 from planners.cost import trajectory_cost
-from planners.halfspaces import Halfspaces
-from planners.layout import TrajectoryLayout
+from planners.geometry.halfspaces import Halfspaces
 from planners.problem import Dynamics, Problem
 from planners.results import SolveRecord, TrajectorySet
-from planners.symbolic import (
+from planners.solvers.bounds import trajectory_bounds
+from planners.solvers.layout import TrajectoryLayout
+from planners.solvers.symbolic import (
     bezier_points,
     dynamics_rows,
     flatten_weights,

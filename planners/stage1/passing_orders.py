@@ -6,7 +6,7 @@ SCP from one start keeps it (DESIGN section 3b). A *candidate set* is a list of 
 only, never on the reports, so every mechanism that searches over it stays report-independent
 in what it tries. Option ``stage1_orders`` (:class:`planners.MechanismOptions`):
 
-- ``"guess"``: today's single documented start (:func:`planners.initial_guess.initial_guess`
+- ``"guess"``: today's single documented start (:func:`planners.stage1.initial_guess.initial_guess`
   with no order); no search.
 - an integer ``K >= 1``: the landing order first (earliest landing step first, ties by index;
   its start is the documented guess itself, so ``K = 1`` runs what ``"guess"`` runs and a larger
@@ -28,8 +28,8 @@ from itertools import islice
 import numpy as np
 
 from planners.errors import ValidationError
-from planners.initial_guess import bottleneck_point, landing_order
 from planners.problem import Problem
+from planners.stage1.initial_guess import bottleneck_point, landing_order
 
 Order = tuple[int, ...]
 
@@ -61,7 +61,7 @@ def rank_permutations(n: int) -> Iterator[Order]:
 
 def realized_order(problem: Problem, positions: np.ndarray) -> Order:
     """The order in which trajectories ``positions (N, T+1, 2)`` pass the bottleneck point
-    (:func:`planners.initial_guess.bottleneck_point`): by the step of each agent's closest
+    (:func:`planners.stage1.initial_guess.bottleneck_point`): by the step of each agent's closest
     approach to it, ties by index."""
     distance = np.linalg.norm(positions - bottleneck_point(problem), axis=-1)
     closest = np.argmin(distance, axis=1)

@@ -11,7 +11,7 @@ direction ``n`` fixed at the iterate ``z^l`` the rows
 are linear in ``z``. For sampled rows ``n = Q(z^l) / ||Q(z^l)||`` makes them the tangent halfspace
 of the linearized distance (``||Q|| >= d`` linearized at ``z^l`` is exactly ``n'Q >= d``); for
 inter-sample rows ``n`` is the best separating direction of ``Q(z^l)``
-(:func:`planners.safety.separating_direction`). Either way they are an inner approximation of
+(:func:`planners.geometry.bezier.separating_direction`). Either way they are an inner approximation of
 the separation constraint, and ``min_m n'Q^m(z^l) - d`` is the item's *margin* at ``z^l``.
 """
 
@@ -22,9 +22,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from planners.layout import TrajectoryLayout
+from planners.geometry.bezier import separating_direction
 from planners.problem import Problem
-from planners.safety import separating_direction
+from planners.solvers.layout import TrajectoryLayout
 
 #: tiny regularization inside the distance, so a direction exists at coincident points
 _DISTANCE_EPS = 1e-12

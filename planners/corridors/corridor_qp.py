@@ -14,7 +14,7 @@ adds, for the Bezier control points ``P^0 = p_k, P^1 = p_k + dt/2 v_k, P^2 = p_{
          n~_ab,k' P^m - g^m_ab,k mu_ab,k <= s^m_ab,k - r_c     (m = 0, 1, 2, b != a)
          m~_ao,k' P^m >= m~_ao,k' c_o + rho_o + r_c
 
-with the inter-sample directions, anchors and gaps of :mod:`planners.halfspaces`: the whole
+with the inter-sample directions, anchors and gaps of :mod:`planners.geometry.halfspaces`: the whole
 curve of each interval stays on agent ``a``'s side of a split plane that moves with the nominal
 pair, so the corridors are disjoint in continuous time.
 
@@ -36,14 +36,14 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from planners.bounds import trajectory_bounds
 from planners.cost import trajectory_cost
-from planners.halfspaces import Halfspaces
-from planners.layout import TrajectoryLayout
+from planners.geometry.halfspaces import Halfspaces
 from planners.options import QP_BACKENDS
 from planners.problem import AgentSpec, Dynamics
 from planners.results import AgentPlan, SolveRecord
-from planners.symbolic import (
+from planners.solvers.bounds import trajectory_bounds
+from planners.solvers.layout import TrajectoryLayout
+from planners.solvers.symbolic import (
     bezier_points,
     dynamics_rows,
     flatten_weights,
@@ -76,7 +76,7 @@ _QPSOL_OPTIONS = {
 }
 
 
-#: the corridor QP's retry after a failed PIQP solve (:data:`planners.allocation.QP_RETRIES`): PIQP
+#: the corridor QP's retry after a failed PIQP solve (:data:`planners.mechanism.allocation.QP_RETRIES`): PIQP
 #: with the regularization floor 1e-8 instead of its default 1e-10, as the joint QP and the SCP
 #: use from the start. A x100 agent's Stage-2 QP on paper-scaling N = 5 stalled to the iteration
 #: limit at the default floor (0.9 s, then 0.4 s of IPOPT) and solves in 33 ms at 1e-8.

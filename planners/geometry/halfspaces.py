@@ -18,7 +18,7 @@ Obstacle rows (tangent planes of the inflated disc at the nominal position):
 
 **Inter-sample rows** (``MechanismOptions.inter_sample_safety``). The rows above hold at the
 samples only. Between samples ``k`` and ``k+1`` each position is a quadratic Bezier curve with
-control points ``P^0 = p_k, P^1 = p_k + dt/2 v_k, P^2 = p_{k+1}`` (:mod:`planners.safety`), and a
+control points ``P^0 = p_k, P^1 = p_k + dt/2 v_k, P^2 = p_{k+1}`` (:mod:`planners.geometry.bezier`), and a
 curve stays in the convex hull of its control points. A *static* halfspace per interval does
 not work for moving agents: two aircraft following each other ``2r + delta`` apart at 10 m/s
 move 1 m per step along the normal, far more than the ``delta/2`` of slack between their split
@@ -51,8 +51,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planners.geometry.bezier import bezier_control_points, separating_direction
 from planners.problem import Problem
-from planners.safety import bezier_control_points, separating_direction
 
 
 def corridor_radius(problem: Problem) -> float:

@@ -7,10 +7,10 @@ from typing import Any
 
 from cachetools import LRUCache
 
-from planners.corridor_qp import CorridorQP, CorridorShape
-from planners.joint_qp import JointCorridorQP, JointShape
-from planners.stage1 import CentralNLP, CentralShape
-from planners.stage1_scp import CentralSCP
+from planners.corridors.corridor_qp import CorridorQP, CorridorShape
+from planners.corridors.joint_qp import JointCorridorQP, JointShape
+from planners.stage1.nlp import CentralNLP, CentralShape
+from planners.stage1.scp import CentralSCP
 
 #: scenarios whose P6 reference range a cache keeps (least recently used dropped first)
 REFERENCE_RANGES = 32
@@ -53,13 +53,13 @@ class SolverCache:
         return self._joint[shape]
 
     def reference_range(self, key: str, build: Callable[[], Any]) -> Any:
-        """The P6 range stored under ``key`` (:func:`planners.strategyproof.range_key`), built by
+        """The P6 range stored under ``key`` (:func:`planners.mechanism.strategyproof.range_key`), built by
         ``build()`` on a miss."""
         return _kept(self._ranges, key, build)
 
     def reference_start(self, key: str, build: Callable[[], Any]) -> Any:
         """The leave-one-out reference start stored under ``key``
-        (:func:`planners.reference_starts.start_key`), built by ``build()`` on a miss."""
+        (:func:`planners.stage1.reference_starts.start_key`), built by ``build()`` on a miss."""
         return _kept(self._starts, key, build)
 
     def __len__(self) -> int:

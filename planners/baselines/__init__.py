@@ -1,0 +1,1 @@
+"""Reference implementations the benchmarks compare with (not used by the mechanism)."""

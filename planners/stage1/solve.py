@@ -1,0 +1,43 @@
+"""Stage 1 from a start: the SCP solver with its IPOPT fallback, or the NLP directly."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+from planners.problem import Problem, Weights
+from planners.results import Stage1Result, TrajectorySet
+from planners.solvers.cache import SolverCache
+from planners.stage1.initial_guess import initial_guess
+from planners.stage1.nlp import CentralShape
+
+
+def solve_stage1(
+    problem: Problem,
+    weights: Weights,
+    cache: SolverCache,
+    guess: TrajectorySet | None = None,
+    solver: str = "ipopt",
+    inter_sample: bool = False,
+    max_iter: int = 3000,
+) -> Stage1Result:
+    """Stage 1 from the documented deterministic guess (or the one given).
+
+    ``solver="scp"`` tries the sequential convex solver first and falls back to IPOPT from
+    SCP's last feasible iterate when it fails (the record then says ``ipopt after scp: ...``).
+    ``inter_sample`` selects the continuous-time separation rows; ``max_iter`` is IPOPT's
+    iteration limit.
+    """
+    dims = (problem.n_agents, problem.horizon, len(problem.obstacles), problem.dynamics.dt)
+    shape = CentralShape(*dims, inter_sample=inter_sample, max_iter=max_iter)
+    start = guess if guess is not None else TrajectorySet(*initial_guess(problem))
+    if solver == "scp":
+        result = cache.central_scp(CentralShape(*dims, inter_sample=inter_sample)).solve(problem, weights, start)
+        if result.record.success:
+            return result
+        # IPOPT starts where SCP stopped (its last feasible iterate, or the guess when it had
+        # none), so a fallback does not leave the passing order SCP was in
+        fallback = cache.central(shape).solve(problem, weights, result.trajectories)
+        status = f"ipopt after scp ({result.record.return_status}): {fallback.record.return_status}"
+        record = replace(fallback.record, return_status=status, seconds=fallback.record.seconds + result.record.seconds)
+        return replace(fallback, record=record)
+    return cache.central(shape).solve(problem, weights, start)
