@@ -14,12 +14,12 @@ from typing import Any, Literal, get_args, get_type_hints
 import numpy as np
 
 from planners.errors import ValidationError, finite_number
+from planners.solvers.settings import NLP_MAX_ITER, QP_MAX_ITER, QpBackend
 from planners.stage1.passing_orders import check_orders_setting
 
 Variant = Literal["P1", "P2", "P3", "P4", "P5", "P6"]
 PivotMode = Literal["pipeline", "best"]
 LooGuess = Literal["cold", "allocation", "reference"]
-QpBackend = Literal["piqp", "ipopt"]
 Stage1Solver = Literal["ipopt", "scp"]
 
 VARIANTS: tuple[str, ...] = get_args(Variant)
@@ -111,8 +111,8 @@ class MechanismOptions:
     workers: int = 1
     inter_sample_safety: bool = True
     continuous_safety: bool | None = None
-    stage1_max_iter: int = 3000
-    qp_max_iter: int = 1000
+    stage1_max_iter: int = NLP_MAX_ITER
+    qp_max_iter: int = QP_MAX_ITER
     stage1_orders: str | int | None = None
 
     def __post_init__(self) -> None:

@@ -69,3 +69,90 @@ def test_long_modules_say_why(package):
         if text.count("\n") > MAX_LINES and "Over 350 lines:" not in (ast.get_docstring(ast.parse(text)) or ""):
             long.append(str(path.relative_to(ROOT)))
     assert not long
+
+
+# -- solver settings: each written once, in planners/solvers/settings.py ------------------------------
+SETTINGS = ROOT / "planners" / "solvers" / "settings.py"
+#: the rooms whose modules build or call solvers: none of them writes a settings value as a literal
+SOLVER_ROOMS = ("solvers", "stage1", "corridors", "baselines")
+#: literals in those rooms that equal a settings value by coincidence (module, value): why
+COINCIDENCES = {
+    ("planners/stage1/initial_guess.py", 1e-09): "the rounding slack of a ceil on a step count",
+    ("planners/solvers/piqp_sparse.py", 1000.0): "seconds to milliseconds in a log line",
+}
+#: values too common to say anything (0, 1, 2: indices, signs, halves)
+TRIVIAL = {0, 1, 2}
+
+
+def numeric_literals(path: Path) -> list[tuple[float, int]]:
+    return [
+        (node.value, node.lineno)
+        for node in ast.walk(ast.parse(path.read_text()))
+        if isinstance(node, ast.Constant) and type(node.value) in (int, float)
+    ]
+
+
+def solver_option_names() -> set[str]:
+    """The option names the settings module sets: its dicts' keys (``ipopt.tol`` counts as ``tol``
+    too) and the ``(name, value)`` pairs of its QP profiles."""
+    names = set()
+    for node in ast.walk(ast.parse(SETTINGS.read_text())):
+        keys = []
+        if isinstance(node, ast.Dict):
+            keys = node.keys
+        elif isinstance(node, ast.Tuple) and len(node.elts) == 2:
+            keys = node.elts[:1]
+        for key in keys:
+            if isinstance(key, ast.Constant) and isinstance(key.value, str):
+                names.update({key.value, key.value.split(".")[-1]})
+    return names - {"print_time", "verbose", "sb", "print_level", "name", "backend", "piqp", "ipopt"}
+
+
+def literal_options(path: Path, names: set[str]) -> list[str]:
+    """Solver options of ``names`` given a literal value in ``path``: dict entries, keyword arguments
+    and attribute assignments (``{"eps_abs": 1e-8}``, ``f(max_iter=500)``, ``s.reg_lower_limit = 1e-8``)."""
+    found = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        pairs = []
+        if isinstance(node, ast.Dict):
+            pairs = [(k.value, v) for k, v in zip(node.keys, node.values, strict=True) if isinstance(k, ast.Constant)]
+        elif isinstance(node, ast.Call):
+            pairs = [(k.arg, k.value) for k in node.keywords if k.arg]
+        elif isinstance(node, ast.Assign):
+            pairs = [(t.attr, node.value) for t in node.targets if isinstance(t, ast.Attribute)]
+        for name, value in pairs:
+            if not isinstance(name, str) or not isinstance(value, ast.Constant) or isinstance(value.value, bool):
+                continue
+            if (name in names or name.split(".")[-1] in names) and isinstance(value.value, (int, float)):
+                found.append(f"{path.relative_to(ROOT)}:{value.lineno} {name}={value.value!r}")
+    return found
+
+
+def test_no_module_writes_a_solver_option_as_a_literal():
+    names = solver_option_names()
+    assert {"reg_lower_limit", "eps_abs", "tol", "max_iter", "mumps_pivot_order"} <= names
+    found = [
+        hit
+        for package in PACKAGES
+        for path in modules(package)
+        if path != SETTINGS
+        for hit in literal_options(path, names)
+    ]
+    assert not found
+
+
+def test_the_solver_rooms_take_every_settings_value_from_the_settings_module():
+    values = {v for v, _ in numeric_literals(SETTINGS)} - TRIVIAL
+    assert {1e-8, 1e-9, 20, 500, 100, 1000, 3000} <= values
+    found = []
+    for room in SOLVER_ROOMS:
+        for path in modules(f"planners/{room}"):
+            name = str(path.relative_to(ROOT))
+            if path == SETTINGS:
+                continue
+            found += [
+                f"{name}:{line} {v!r}"
+                for v, line in numeric_literals(path)
+                if v in values and (name, v) not in COINCIDENCES
+            ]
+    assert not found

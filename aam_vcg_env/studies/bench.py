@@ -18,7 +18,7 @@ misreports x100 as in the paper's nominal case, and for each variant asked for:
   (the allocation's and the leave-one-out ones); ``fallbacks``: IPOPT fallbacks (of the SCP Stage
   1 and of every corridor and joint QP) plus elastic QPs over all timed runs (``ipopt_fallbacks``
   and ``elastic_qps`` separately); ``qp_retries``: corridor QPs that PIQP solved only on a retry
-  (the higher regularization floor or the condensed KKT; ``planners.mechanism.allocation.QP_RETRIES``);
+  (the higher regularization floor or the condensed KKT; ``planners.solvers.settings.CORRIDOR_QP_CHAIN``);
   ``peak_rss_mb``: the peak resident memory of the process (and of its worker processes) after
   the timed runs, before the baseline;
 - ``baseline_stage1_s``: the Opti baseline of the same Stage 1 (``planners.baselines.opti_stage1``), and
@@ -48,8 +48,8 @@ import planners
 from aam_vcg_env import scenarios
 from aam_vcg_env.studies.common import code_state
 from planners.baselines.opti_stage1 import solve_stage1_opti
-from planners.corridors.corridor_qp import PIQP_RETRY_BACKENDS
 from planners.problem import as_report_multipliers, reported_weights
+from planners.solvers.settings import PIQP_RETRIES
 from planners.stage1.solve import solve_stage1
 
 #: the paper's Table I (central time, agent-level time, seconds) by agent count
@@ -109,7 +109,7 @@ def peak_rss_mb() -> float:
 
 
 #: how a record solved by one of PIQP's retries begins (``piqp_floor after ...``)
-_RETRY_PREFIXES = tuple(f"{backend} after" for backend in PIQP_RETRY_BACKENDS)
+_RETRY_PREFIXES = tuple(f"{profile} after" for profile in PIQP_RETRIES)
 
 
 def solve_counts(records) -> tuple[float, int, int, int]:
@@ -142,13 +142,15 @@ def bench_agents(
     weights = [
         reported_weights(a, m) for a, m in zip(problem.agents, as_report_multipliers(lam, n_agents), strict=True)
     ]
-    stage1_solver = options.get("stage1_solver", planners.MechanismOptions().stage1_solver)
+    # the baseline's problem: the paper's sampled-only rows
+    sampled = planners.MechanismOptions(
+        stage1_solver=options.get("stage1_solver", planners.MechanismOptions().stage1_solver), inter_sample_safety=False
+    )
     baseline_s, sampled_s, gap = float("nan"), float("nan"), float("nan")
     if baseline and variant != "P6":
-        # the baseline's problem: the paper's sampled-only rows; the first solve builds that solver,
-        # the second is timed (as the mechanism runs are, with built solvers)
-        solve_stage1(problem, weights, cache, solver=stage1_solver)
-        stage1 = solve_stage1(problem, weights, cache, solver=stage1_solver)
+        # the first solve builds that solver, the second is timed (as the mechanism runs are, with built solvers)
+        solve_stage1(problem, weights, sampled, cache)
+        stage1 = solve_stage1(problem, weights, sampled, cache)
         sampled_s = stage1.record.seconds
         reference = solve_stage1_opti(problem, weights)
         baseline_s = reference.record.seconds

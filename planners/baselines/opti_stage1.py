@@ -21,10 +21,16 @@ import numpy as np
 from planners.cost import trajectory_cost
 from planners.problem import Problem
 from planners.results import SolveRecord, Stage1Result, TrajectorySet
-from planners.stage1.nlp import ACCEPTED_STATUSES
+from planners.solvers.settings import IPOPT_ACCEPTED, NLP_MAX_ITER, NLP_TOLERANCE
 
 #: IPOPT as a reader would call it: the same tolerances, otherwise IPOPT's defaults
-BASELINE_IPOPT_OPTIONS = {"print_level": 0, "sb": "yes", "tol": 1e-8, "constr_viol_tol": 1e-8, "max_iter": 3000}
+BASELINE_IPOPT_OPTIONS = {
+    "print_level": 0,
+    "sb": "yes",
+    "tol": NLP_TOLERANCE,
+    "constr_viol_tol": NLP_TOLERANCE,
+    "max_iter": NLP_MAX_ITER,
+}
 
 
 def solve_stage1_opti(problem: Problem, weights: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> Stage1Result:
@@ -74,5 +80,5 @@ def solve_stage1_opti(problem: Problem, weights: list[tuple[np.ndarray, np.ndarr
     seconds = time.perf_counter() - started
     objective = sum(trajectory_cost(states[i], controls[i], a.goal, *weights[i]) for i, a in enumerate(problem.agents))
     iterations = int(opti.stats().get("iter_count", -1))
-    record = SolveRecord("stage1_opti", status in ACCEPTED_STATUSES, str(status), iterations, seconds)
+    record = SolveRecord("stage1_opti", status in IPOPT_ACCEPTED, str(status), iterations, seconds)
     return Stage1Result(TrajectorySet(states, controls), float(objective), record)

@@ -23,9 +23,10 @@ attains the optimum). In the final re-solve and the execution ``mu`` is fixed
 (``CorridorShape.fixed_mixing``): it is then a parameter, not a variable held by equal bounds,
 so the rows read ``n_ab,k' p_k <= s_ab,k - r_c + d_ab,k mu_ab,k`` (PIQP's interior point stalled
 to its iteration limit on variables with ``mu_lo = mu_hi``, e.g. an execution QP of P6 beside a
-x100 report). One solver per shape ``(T, n_others, n_obstacles, dt, backend, ...)``; all data
-are parameters or bounds. Backends: PIQP (sparse interior point, the default) or IPOPT (the
-straightforward reference, several times slower; timings in docs/performance.md).
+x100 report). One solver per shape ``(T, n_others, n_obstacles, dt, profile, ...)``; all data
+are parameters or bounds. Solved with a QP profile of :mod:`planners.solvers.settings`: PIQP (sparse
+interior point, the default, and its retries) or IPOPT (the straightforward reference, several times
+slower; timings in docs/performance.md).
 """
 
 from __future__ import annotations
@@ -38,11 +39,11 @@ import numpy as np
 
 from planners.cost import trajectory_cost
 from planners.geometry.halfspaces import Halfspaces
-from planners.options import QP_BACKENDS
 from planners.problem import AgentSpec, Dynamics
 from planners.results import AgentPlan, SolveRecord
 from planners.solvers.bounds import trajectory_bounds
 from planners.solvers.layout import TrajectoryLayout
+from planners.solvers.settings import QP_MAX_ITER, QP_PROFILES
 from planners.solvers.symbolic import (
     bezier_points,
     dynamics_rows,
@@ -53,60 +54,6 @@ from planners.solvers.symbolic import (
     weight_symbols_flat,
 )
 
-_IPOPT_QP_OPTIONS = {
-    "ipopt.print_level": 0,
-    "ipopt.sb": "yes",
-    "ipopt.tol": 1e-9,
-    "ipopt.constr_viol_tol": 1e-9,
-    "ipopt.hessian_constant": "yes",
-    "ipopt.jac_c_constant": "yes",
-    "ipopt.jac_d_constant": "yes",
-    "ipopt.mu_strategy": "adaptive",
-    "ipopt.max_iter": 1000,
-    "print_time": False,
-}
-_QPSOL_OPTIONS = {
-    "piqp": {
-        "error_on_fail": False,
-        "print_time": False,
-        # 20 Ruiz preconditioner iterations instead of PIQP's 10: with a x100 report a joint QP
-        # otherwise took 10x longer (0.8 s instead of 0.09 s on paper-nominal); 30 and 50 end the same
-        "piqp": {"verbose": False, "eps_abs": 1e-8, "eps_rel": 1e-9, "max_iter": 1000, "preconditioner_iter": 20},
-    },
-}
-
-
-#: the corridor QP's retry after a failed PIQP solve (:data:`planners.mechanism.allocation.QP_RETRIES`): PIQP
-#: with the regularization floor 1e-8 instead of its default 1e-10, as the joint QP and the SCP
-#: use from the start. A x100 agent's Stage-2 QP on paper-scaling N = 5 stalled to the iteration
-#: limit at the default floor (0.9 s, then 0.4 s of IPOPT) and solves in 33 ms at 1e-8.
-PIQP_FLOOR = "piqp_floor"
-#: the second retry: PIQP with the equality rows condensed into its KKT matrix
-#: (``kkt_solver = sparse_ldlt_eq_cond``). Four Stage-2 QPs of the paper-scaling bench stalled to the
-#: limit at the default floor (N = 5; N = 10 without agent 1 or 6; N = 15, agent 0 of the
-#: allocation); two of them stall at the floor 1e-8 too (and one of those with the cost scaled in
-#: the preconditioner as well), and each went to IPOPT. Condensed, all four solve in 0.04-0.27 s
-#: (measured 2026-12-16, docs/performance.md)
-PIQP_CONDENSED = "piqp_condensed"
-#: the PIQP settings of each retry, on top of the corridor QP's own
-_PIQP_RETRY_SETTINGS = {PIQP_FLOOR: {"reg_lower_limit": 1e-8}, PIQP_CONDENSED: {"kkt_solver": "sparse_ldlt_eq_cond"}}
-#: the backends of PIQP's own retries (what ``aam-vcg bench`` counts as ``qp_retries``)
-PIQP_RETRY_BACKENDS = tuple(_PIQP_RETRY_SETTINGS)
-CORRIDOR_BACKENDS = (*QP_BACKENDS, *PIQP_RETRY_BACKENDS)
-
-
-def qp_solver_options(backend: str, max_iter: int) -> dict:
-    """The CasADi options of a corridor / joint QP backend with the iteration limit ``max_iter``."""
-    if backend == "ipopt":
-        return {**_IPOPT_QP_OPTIONS, "ipopt.max_iter": max_iter}
-    if backend in _PIQP_RETRY_SETTINGS:
-        options = qp_solver_options("piqp", max_iter)
-        options["piqp"] = {**options["piqp"], **_PIQP_RETRY_SETTINGS[backend]}
-        return options
-    options = dict(_QPSOL_OPTIONS[backend])
-    options[backend] = {**options[backend], "max_iter": max_iter}
-    return options
-
 
 @dataclass(frozen=True)
 class CorridorShape:
@@ -114,9 +61,9 @@ class CorridorShape:
     n_others: int
     n_obstacles: int
     dt: float
-    backend: str = "piqp"
+    profile: str = "piqp"  # a name of planners.solvers.settings.QP_PROFILES
     inter_sample: bool = False
-    max_iter: int = 1000
+    max_iter: int = QP_MAX_ITER
     fixed_mixing: bool = False  # mu a parameter (final re-solve, execution), not a variable
 
 
@@ -162,8 +109,8 @@ class CorridorQP:
     """The corridor QP of one shape, built once; :meth:`solve` per agent and stage."""
 
     def __init__(self, shape: CorridorShape) -> None:
-        if shape.backend not in CORRIDOR_BACKENDS:
-            raise ValueError(f"qp_backend: expected one of {CORRIDOR_BACKENDS}, got {shape.backend!r}")
+        if shape.profile not in QP_PROFILES:
+            raise ValueError(f"profile: expected one of {tuple(QP_PROFILES)}, got {shape.profile!r}")
         self.shape = shape
         T, n_b, n_o = shape.horizon, shape.n_others, shape.n_obstacles
         fixed = shape.fixed_mixing
@@ -239,8 +186,9 @@ class CorridorQP:
         self._lbg = np.concatenate([np.zeros(n_dyn), np.full(len(pair_rows), -np.inf), np.zeros(len(obstacle_rows))])
         self._ubg = np.concatenate([np.zeros(n_dyn), np.zeros(len(pair_rows)), np.full(len(obstacle_rows), np.inf)])
         prob = {"x": z, "p": params, "f": objective, "g": ca.vertcat(*g)}
-        options = qp_solver_options(shape.backend, shape.max_iter)
-        if shape.backend == "ipopt":
+        profile = QP_PROFILES[shape.profile]
+        options = profile.casadi_options(shape.max_iter)
+        if profile.backend == "ipopt":
             self._solver = ca.nlpsol("corridor_qp", "ipopt", prob, options)
         else:
             self._solver = ca.qpsol("corridor_qp", "piqp", prob, options)

@@ -24,13 +24,13 @@ from itertools import combinations
 import casadi as ca
 import numpy as np
 
-from planners.corridors.corridor_qp import PIQP_FLOOR, QP_BACKENDS, qp_solver_options
 from planners.cost import trajectory_cost
 from planners.geometry.halfspaces import Halfspaces
 from planners.problem import Dynamics, Problem
 from planners.results import SolveRecord, TrajectorySet
 from planners.solvers.bounds import trajectory_bounds
 from planners.solvers.layout import TrajectoryLayout
+from planners.solvers.settings import QP_MAX_ITER, QP_PROFILES
 from planners.solvers.symbolic import (
     bezier_points,
     dynamics_rows,
@@ -48,9 +48,9 @@ class JointShape:
     horizon: int
     n_obstacles: int
     dt: float
-    backend: str = "piqp"
+    profile: str = "piqp_floor"  # a name of planners.solvers.settings.QP_PROFILES
     inter_sample: bool = False
-    max_iter: int = 1000
+    max_iter: int = QP_MAX_ITER
 
 
 @dataclass(frozen=True, eq=False)
@@ -64,8 +64,8 @@ class JointCorridorQP:
     """The P5 joint QP for one shape, built once."""
 
     def __init__(self, shape: JointShape) -> None:
-        if shape.backend not in QP_BACKENDS:
-            raise ValueError(f"qp_backend: expected one of {QP_BACKENDS}, got {shape.backend!r}")
+        if shape.profile not in QP_PROFILES:
+            raise ValueError(f"profile: expected one of {tuple(QP_PROFILES)}, got {shape.profile!r}")
         self.shape = shape
         n, T, n_o = shape.n_agents, shape.horizon, shape.n_obstacles
         self.pairs = list(combinations(range(n), 2))
@@ -156,14 +156,12 @@ class JointCorridorQP:
         self._lbg = np.concatenate(lbg + [np.array(lo)])
         self._ubg = np.concatenate(ubg + [np.array(hi)])
         prob = {"x": z, "p": params, "f": objective, "g": ca.vertcat(*g)}
-        # PIQP with the regularization floor 1e-8 instead of its 1e-10, as in the SCP Stage 1: with a
-        # x10 or x100 report the joint KKT stalls to the iteration limit at the default floor (every
-        # such P6 step on paper-nominal fell back to IPOPT, 4-8 s per QP); with 1e-8 none did
-        options = qp_solver_options(PIQP_FLOOR if shape.backend == "piqp" else shape.backend, shape.max_iter)
-        if shape.backend == "ipopt":
+        profile = QP_PROFILES[shape.profile]
+        options = profile.casadi_options(shape.max_iter)
+        if profile.backend == "ipopt":
             self._solver = ca.nlpsol("joint_qp", "ipopt", prob, options)
         else:
-            self._solver = ca.qpsol("joint_qp", shape.backend, prob, options)
+            self._solver = ca.qpsol("joint_qp", "piqp", prob, options)
 
     def solve(
         self,
@@ -171,9 +169,12 @@ class JointCorridorQP:
         weights: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
         halfspaces: Halfspaces,
         nominal: TrajectorySet,
-        bounded: bool = True,
-        tie_break: float = 1e-6,
+        bounded: bool,
+        tie_break: float,
     ) -> JointSolution:
+        """The joint QP of ``problem`` with ``weights`` in the corridors of ``halfspaces`` around
+        ``nominal`` (its start), the mixing bounded (``bounded``, :meth:`Halfspaces.mixing_bounds`)
+        and the even-split tie-break ``tie_break`` (``MechanismOptions.tie_break``)."""
         T = self.shape.horizon
         lbz, ubz = trajectory_bounds(self.layout, problem.agents, problem.dynamics)
         low, high = halfspaces.mixing_bounds(bounded)

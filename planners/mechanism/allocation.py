@@ -23,7 +23,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from planners.corridors.corridor_qp import PIQP_RETRY_BACKENDS, CorridorData, CorridorShape
+from planners.corridors.corridor_qp import CorridorData, CorridorShape
 from planners.corridors.joint_qp import JointShape
 from planners.cost import trajectory_cost
 from planners.geometry.halfspaces import Halfspaces, build_halfspaces, nominal_margins, reconcile_mixing
@@ -32,6 +32,8 @@ from planners.problem import Problem, Weights
 from planners.results import AgentPlan, Allocation, SolveRecord, TrajectorySet
 from planners.safety import pairwise_min_distance
 from planners.solvers.cache import SolverCache
+from planners.solvers.retries import with_fallbacks
+from planners.solvers.settings import CORRIDOR_QP_CHAIN, JOINT_QP_CHAIN
 from planners.stage1.initial_guess import initial_guess
 from planners.stage1.passing_orders import Order, candidate_orders
 from planners.stage1.solve import solve_stage1
@@ -48,42 +50,11 @@ CALLS_PER_PIPELINE = {
 
 
 # -- stages --------------------------------------------------------------------------------------
-def corridor_solver(problem: Problem, cache: SolverCache, backend: str, options: MechanismOptions, fixed: bool):
-    """The agent-level corridor QP of ``problem``'s shape from ``cache`` (``fixed``: ``mu`` a parameter)."""
-    dims = (problem.horizon, problem.n_agents - 1, len(problem.obstacles), problem.dynamics.dt, backend)
+def corridor_solver(problem: Problem, cache: SolverCache, profile: str, options: MechanismOptions, fixed: bool):
+    """The agent-level corridor QP of ``problem``'s shape and QP ``profile`` from ``cache`` (``fixed``:
+    ``mu`` a parameter)."""
+    dims = (problem.horizon, problem.n_agents - 1, len(problem.obstacles), problem.dynamics.dt, profile)
     return cache.corridor(CorridorShape(*dims, options.inter_sample_safety, options.qp_max_iter, fixed))
-
-
-#: what a failed corridor QP is retried with, in order: PIQP with the regularization floor 1e-8
-#: (:data:`planners.corridors.corridor_qp.PIQP_FLOOR`), PIQP with the equality rows condensed in its KKT
-#: matrix (:data:`planners.corridors.corridor_qp.PIQP_CONDENSED`), then IPOPT
-QP_RETRIES = {"piqp": (*PIQP_RETRY_BACKENDS, "ipopt"), "ipopt": ()}
-#: the joint QP's: its PIQP has that floor already (:mod:`planners.corridors.joint_qp`), so IPOPT directly
-JOINT_QP_RETRIES = {"piqp": ("ipopt",), "ipopt": ()}
-
-
-def with_fallbacks(backend: str, solve, retries: Sequence[str] | None = None):
-    """``solve(backend)``; while the QP fails, once more with each of ``retries`` (default
-    :data:`QP_RETRIES` of ``backend``).
-
-    The QPs are convex and, with the bounded mixing, feasible by construction, so a PIQP failure
-    (e.g. its iteration limit) is numerical: PIQP with a higher regularization floor, PIQP with the
-    equality rows condensed in its KKT matrix, then IPOPT (slower but robust). A retried record reads
-    ``ipopt after piqp (<piqp status>): <ipopt status>`` (each earlier attempt named with its
-    status, the latest first), its seconds the sum.
-    """
-    result, tried, seconds = solve(backend), [], 0.0
-    current = backend
-    for retry in QP_RETRIES[backend] if retries is None else retries:
-        if result.record.success:
-            break
-        tried.insert(0, f"{current} ({result.record.return_status})")
-        seconds += result.record.seconds
-        result, current = solve(retry), retry
-    if not tried:
-        return result
-    status = f"{current} after {' after '.join(tried)}: {result.record.return_status}"
-    return replace(result, record=replace(result.record, return_status=status, seconds=seconds + result.record.seconds))
 
 
 def claim_mixing(
@@ -107,8 +78,8 @@ def claim_mixing(
     for a in range(n):
         others = [b for b in range(n) if b != a]
         plan = with_fallbacks(
-            options.qp_backend,
-            lambda backend, a=a, others=others: corridor_solver(problem, cache, backend, options, False).solve(
+            CORRIDOR_QP_CHAIN[options.qp_backend],
+            lambda profile, a=a, others=others: corridor_solver(problem, cache, profile, options, False).solve(
                 "stage2",
                 problem.agents[a],
                 problem.dynamics,
@@ -148,8 +119,8 @@ def fixed_split_plan(
     """``agent``'s corridor QP with its shares ``mu_a. = split (N-1, T+1)`` fixed, from ``guess``
     (the retries of :func:`with_fallbacks` included)."""
     return with_fallbacks(
-        options.qp_backend,
-        lambda backend: corridor_solver(problem, cache, backend, options, True).solve(
+        CORRIDOR_QP_CHAIN[options.qp_backend],
+        lambda profile: corridor_solver(problem, cache, profile, options, True).solve(
             stage,
             problem.agents[agent],
             problem.dynamics,
@@ -230,16 +201,17 @@ def solve_joint_qp(
     options: MechanismOptions,
     cache: SolverCache,
 ):
-    """P5's joint corridor QP over all agents and splits (IPOPT fallback), the solver from ``cache``."""
+    """P5's joint corridor QP over all agents and splits (its retry chain
+    :data:`planners.solvers.settings.JOINT_QP_CHAIN`), the solver from ``cache``."""
 
-    def solve(backend: str):
-        dims = (problem.n_agents, problem.horizon, len(problem.obstacles), problem.dynamics.dt, backend)
+    def solve(profile: str):
+        dims = (problem.n_agents, problem.horizon, len(problem.obstacles), problem.dynamics.dt, profile)
         shape = JointShape(*dims, options.inter_sample_safety, options.qp_max_iter)
         return cache.joint(shape).solve(
             problem, weights, halfspaces, nominal, options.bounded_mixing, options.tie_break
         )
 
-    return with_fallbacks(options.qp_backend, solve, JOINT_QP_RETRIES[options.qp_backend])
+    return with_fallbacks(JOINT_QP_CHAIN[options.qp_backend], solve)
 
 
 def final_resolve_failure(records: Sequence[SolveRecord]) -> str:
@@ -332,9 +304,7 @@ def allocate_from(
         )
 
     started = time.perf_counter()
-    stage1 = solve_stage1(
-        problem, weights, cache, start, options.stage1_solver, options.inter_sample_safety, options.stage1_max_iter
-    )
+    stage1 = solve_stage1(problem, weights, options, cache, start)
     timings["stage1"] = time.perf_counter() - started
     records.append(stage1.record)
     nominal = stage1.trajectories

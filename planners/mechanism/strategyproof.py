@@ -129,9 +129,7 @@ def build_reference_range(problem: Problem, options: MechanismOptions, cache: So
     candidates, records, dropped = [], [], []
     for order in candidate_orders(problem, options.stage1_orders):
         start = TrajectorySet(*initial_guess(problem, order))
-        stage1 = solve_stage1(
-            problem, weights, cache, start, options.stage1_solver, inter_sample, options.stage1_max_iter
-        )
+        stage1 = solve_stage1(problem, weights, options, cache, start)
         records.append(stage1.record)
         nominal = stage1.trajectories
         if not stage1.record.success:

@@ -16,6 +16,8 @@ import numpy as np
 import piqp
 import scipy.sparse as sp
 
+from planners.solvers.settings import SCP_EPS_REL_DIVISOR
+
 _log = logging.getLogger(__name__)
 KKT_SOLVERS = ("sparse_ldlt", "sparse_multistage")
 
@@ -39,10 +41,11 @@ def _pattern(*matrices: sp.csc_matrix) -> tuple:
 class PiqpQP:
     """One PIQP sparse solver with fixed settings, re-``setup()`` only when the pattern changes.
 
-    ``reg_lower_limit`` is PIQP's regularization floor (PIQP's default is 1e-10; see
-    :mod:`planners.stage1.scp` for why the SCP raises it)."""
+    ``eps`` is PIQP's absolute tolerance (its relative one is ``eps / SCP_EPS_REL_DIVISOR``),
+    ``reg_lower_limit`` its regularization floor, ``kkt`` its KKT backend (the values the SCP uses
+    and why: :mod:`planners.solvers.settings`)."""
 
-    def __init__(self, eps: float, max_iter: int = 500, reg_lower_limit: float = 1e-8, kkt: str = "sparse_ldlt"):
+    def __init__(self, eps: float, max_iter: int, reg_lower_limit: float, kkt: str):
         if kkt not in KKT_SOLVERS:
             raise ValueError(f"kkt: expected one of {KKT_SOLVERS}, got {kkt!r}")
         self.eps, self.max_iter, self.reg_lower_limit, self.kkt = eps, max_iter, reg_lower_limit, kkt
@@ -60,7 +63,7 @@ class PiqpQP:
         solver = piqp.SparseSolver()
         s = solver.settings
         s.verbose = False
-        s.eps_abs, s.eps_rel = self.eps, self.eps / 10
+        s.eps_abs, s.eps_rel = self.eps, self.eps / SCP_EPS_REL_DIVISOR
         s.max_iter, s.reg_lower_limit = self.max_iter, self.reg_lower_limit
         s.kkt_solver = getattr(piqp, self.kkt)
         return solver

@@ -35,6 +35,7 @@ from planners.problem import Dynamics, Problem
 from planners.results import SolveRecord, Stage1Result, TrajectorySet
 from planners.solvers.bounds import trajectory_bounds
 from planners.solvers.layout import TrajectoryLayout
+from planners.solvers.settings import IPOPT_ACCEPTED, IPOPT_NLP_OPTIONS, NLP_MAX_ITER
 from planners.solvers.symbolic import (
     bezier_points,
     dynamics_rows,
@@ -44,23 +45,6 @@ from planners.solvers.symbolic import (
     weight_parameters,
     weight_symbols_flat,
 )
-
-IPOPT_OPTIONS = {
-    "ipopt.print_level": 0,
-    "ipopt.sb": "yes",
-    "ipopt.tol": 1e-8,
-    "ipopt.constr_viol_tol": 1e-8,
-    "ipopt.max_iter": 3000,
-    "ipopt.mu_strategy": "adaptive",
-    # MUMPS without its own (permuting) scaling and with AMF ordering: 2-3x faster per iteration
-    # and fewer iterations on this banded KKT; on the nominal and Monte Carlo cases it also ended
-    # at equal or lower objectives than the defaults (measured in benchmarks/README)
-    "ipopt.mumps_permuting_scaling": 0,
-    "ipopt.mumps_scaling": 0,
-    "ipopt.mumps_pivot_order": 2,
-    "print_time": False,
-}
-ACCEPTED_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
 
 @dataclass(frozen=True)
@@ -72,7 +56,7 @@ class CentralShape:
     n_obstacles: int
     dt: float
     inter_sample: bool = False
-    max_iter: int = 3000
+    max_iter: int = NLP_MAX_ITER
 
 
 #: keeps the norm in the inter-sample rows differentiable at zero (the rows keep it >= 2r)
@@ -193,7 +177,7 @@ class CentralNLP:
         self._lbg = np.concatenate([np.asarray(v, dtype=float) for v in lbg])
         n_dyn = n * T * 4
         self._ubg = np.concatenate([np.zeros(n_dyn), np.full(g.shape[0] - n_dyn, np.inf)])
-        options = dict(IPOPT_OPTIONS)
+        options = dict(IPOPT_NLP_OPTIONS)
         options["ipopt.max_iter"] = shape.max_iter
         options.update(ipopt_options or {})
         self._solver = ca.nlpsol("central_nlp", "ipopt", {"x": z, "p": params, "f": cost_scale * cost, "g": g}, options)
@@ -214,6 +198,6 @@ class CentralNLP:
         z = np.asarray(sol["x"]).ravel()
         states, controls = self.layout.split(z)
         objective = total_cost(problem, weights, TrajectorySet(states, controls))
-        success = status in ACCEPTED_STATUSES and bool(np.all(np.isfinite(z)))
+        success = status in IPOPT_ACCEPTED and bool(np.all(np.isfinite(z)))
         record = SolveRecord("stage1", success, status, int(stats.get("iter_count", -1)), seconds)
         return Stage1Result(TrajectorySet(states, controls), float(objective), record)

@@ -43,9 +43,7 @@ def reference_start(
     def build() -> TrajectorySet:
         guess = TrajectorySet(*initial_guess(problem, order))
         weights = [reference_type(a) for a in problem.agents]
-        stage1 = solve_stage1(
-            problem, weights, cache, guess, options.stage1_solver, options.inter_sample_safety, options.stage1_max_iter
-        )
+        stage1 = solve_stage1(problem, weights, options, cache, guess)
         return stage1.trajectories if stage1.record.success else guess
 
     return cache.reference_start(start_key(problem, order, options), build)

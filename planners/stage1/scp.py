@@ -33,7 +33,7 @@ and exactly as safe; the iterates are those of the unscreened SCP up to the QP t
 **Extrapolation.** Where the cost is flat along a contact the tangent steps crawl (each can only
 slide along the current normal). Any unit direction gives an inner approximation, so in the fine
 phase a trial QP uses the directions at an extrapolated point and is kept only if it lowers the
-cost (:class:`SCPSettings`).
+cost (:class:`planners.solvers.settings.SCPSettings`).
 
 The matrices are built numerically (:mod:`planners.stage1.matrices`) and the QPs are solved through
 PIQP's own API (:mod:`planners.solvers.piqp_sparse`), which keeps its setup while the row set is unchanged.
@@ -53,67 +53,12 @@ from planners.results import SolveRecord, Stage1Result, TrajectorySet
 from planners.solvers.bounds import trajectory_bounds
 from planners.solvers.layout import TrajectoryLayout
 from planners.solvers.piqp_sparse import PiqpQP, QPSolution
+from planners.solvers.settings import PIQP_REGULARIZATION_FLOOR, SCP_QP_MAX_ITER, SCP_TRIAL_MAX_ITER, SCPSettings
 from planners.stage1.matrices import cost_matrices, dynamics_matrix
 from planners.stage1.nlp import CentralShape, total_cost
 from planners.stage1.rows import SeparationRows
 
-# PIQP's regularization floor 1e-8 instead of its 1e-10: the separation rows of consecutive steps
-# are nearly parallel and a x100 report scales the Hessian unevenly, and with the default floor
-# the KKT factorization stalls to the iteration limit (measured: paper-scaling N = 4 truthful
-# and N = 5 with the nominal misreport fail at the first QP or hit the SCP limit; with 1e-8
-# they converge, and the Monte Carlo cases need fewer PIQP iterations; 1e-7 fails more often)
-_REG_LOWER_LIMIT = 1e-8
-_QP_MAX_ITER = 500
-_TRIAL_MAX_ITER = 100
-
 _log = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class SCPSettings:
-    """Stopping rule, on a plain fine step: ``|J^l - J^{l+1}| <= rtol max(1, |J^l|)`` and either
-    every position moved less than ``step_tol`` (m) or the NLP's KKT residual at the new iterate
-    is at most ``kkt_tol`` relative to the cost gradient (:meth:`CentralSCP._stationarity`: the
-    QP's multipliers times the change of the row directions, zero at a fixed point). Positions
-    drift where the cost is flat, so the step rule alone can bind long after the fixed point is
-    certified; controls are not compared.
-
-    Early QPs are solved to ``coarse_eps`` until the cost changes by less than ``switch_rtol``;
-    the rest (and the returned solution) to ``fine_eps``.
-
-    A fine QP that fails is retried coarse (the step counts, but convergence is only declared on
-    a fine step). A QP that fails at an iterate violating a separation row (an infeasible guess)
-    is retried *elastic*: each separation row gets a slack ``s >= 0`` priced ``elastic_penalty``
-    per metre in the normalized cost (``c J(z) + rho 1's``), so it is always feasible; ``rho``
-    grows by ``elastic_growth`` after each elastic QP that still needs slack. A step whose slack
-    is zero lands on a feasible iterate (the tangent rows are an inner approximation).
-
-    Screening: a QP carries the rows of items with margin ``<= screen_margin`` (m) at the
-    iterate (``inf``: every row, the unscreened SCP); rows it left out that the solution violates
-    by more than ``add_tol`` (m) are added and the QP re-solved. ``kkt`` is PIQP's KKT backend.
-
-    Extrapolation (fine phase): the rows ``n'Q^m(z) >= d`` are an inner approximation for *any*
-    unit directions ``n``, so a trial QP takes them from ``z^l + beta (z^l - z^{l-1})``; it is kept
-    when its cost is below ``J(z^l)`` (then ``beta`` doubles, up to ``extrapolation_max``), else the
-    plain step is taken and ``beta`` resets to ``extrapolation`` (0: off). Every kept iterate is
-    feasible and the cost still decreases monotonically; convergence is only declared on a plain step.
-    """
-
-    max_iterations: int = 100
-    rtol: float = 1e-7
-    step_tol: float = 1e-2
-    coarse_eps: float = 1e-5
-    fine_eps: float = 1e-9
-    switch_rtol: float = 1e-4
-    elastic_penalty: float = 1e2
-    elastic_growth: float = 10.0
-    feasibility_tol: float = 1e-4  # m: well inside the margin delta, above the coarse QP residuals
-    screen_margin: float = 1.0
-    add_tol: float = 1e-6
-    kkt: str = "sparse_ldlt"
-    extrapolation: float = 1.0
-    kkt_tol: float = 1e-3
-    extrapolation_max: float = 8.0
 
 
 @dataclass(frozen=True)
@@ -137,12 +82,12 @@ class CentralSCP:
         self.settings = settings = settings or SCPSettings()
         self.layout = TrajectoryLayout(shape.n_agents, shape.horizon)
         self.rows = SeparationRows(self.layout, shape.n_obstacles, shape.dt, shape.inter_sample)
-        qp = {"max_iter": _QP_MAX_ITER, "reg_lower_limit": _REG_LOWER_LIMIT, "kkt": settings.kkt}
+        qp = {"max_iter": SCP_QP_MAX_ITER, "reg_lower_limit": PIQP_REGULARIZATION_FLOOR, "kkt": settings.kkt}
         self._coarse_qp = PiqpQP(settings.coarse_eps, **qp)
         self._fine_qp = PiqpQP(settings.fine_eps, **qp)
         self._elastic_qp = PiqpQP(settings.coarse_eps, **qp)
         # an extrapolated step is only a trial: one that PIQP cannot solve quickly is dropped
-        self._trial_qp = PiqpQP(settings.fine_eps, **{**qp, "max_iter": _TRIAL_MAX_ITER})
+        self._trial_qp = PiqpQP(settings.fine_eps, **{**qp, "max_iter": SCP_TRIAL_MAX_ITER})
         self.qp_solves = 0  # QPs solved over the life of this solver (profiling)
 
     def _qp(

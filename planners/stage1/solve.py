@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+from planners.options import MechanismOptions
 from planners.problem import Problem, Weights
 from planners.results import Stage1Result, TrajectorySet
 from planners.solvers.cache import SolverCache
@@ -14,23 +15,22 @@ from planners.stage1.nlp import CentralShape
 def solve_stage1(
     problem: Problem,
     weights: Weights,
+    options: MechanismOptions,
     cache: SolverCache,
     guess: TrajectorySet | None = None,
-    solver: str = "ipopt",
-    inter_sample: bool = False,
-    max_iter: int = 3000,
 ) -> Stage1Result:
-    """Stage 1 from the documented deterministic guess (or the one given).
+    """Stage 1 of ``problem`` with ``weights`` from the documented deterministic guess (or ``guess``).
 
-    ``solver="scp"`` tries the sequential convex solver first and falls back to IPOPT from
-    SCP's last feasible iterate when it fails (the record then says ``ipopt after scp: ...``).
-    ``inter_sample`` selects the continuous-time separation rows; ``max_iter`` is IPOPT's
-    iteration limit.
+    It reads ``options.stage1_solver``, ``options.inter_sample_safety`` (the continuous-time
+    separation rows) and ``options.stage1_max_iter`` (IPOPT's iteration limit). ``"scp"`` tries the
+    sequential convex solver first and falls back to IPOPT from SCP's last feasible iterate when it
+    fails (the record then says ``ipopt after scp: ...``).
     """
     dims = (problem.n_agents, problem.horizon, len(problem.obstacles), problem.dynamics.dt)
-    shape = CentralShape(*dims, inter_sample=inter_sample, max_iter=max_iter)
+    inter_sample = options.inter_sample_safety
+    shape = CentralShape(*dims, inter_sample=inter_sample, max_iter=options.stage1_max_iter)
     start = guess if guess is not None else TrajectorySet(*initial_guess(problem))
-    if solver == "scp":
+    if options.stage1_solver == "scp":
         result = cache.central_scp(CentralShape(*dims, inter_sample=inter_sample)).solve(problem, weights, start)
         if result.record.success:
             return result

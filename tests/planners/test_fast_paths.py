@@ -17,6 +17,11 @@ from planners.stage1.passing_orders import candidate_orders
 from planners.stage1.solve import solve_stage1
 
 
+def sampled_only(solver: str) -> planners.MechanismOptions:
+    """Stage-1 options with the paper's sampled-only rows (the Opti baseline's problem)."""
+    return planners.MechanismOptions(stage1_solver=solver, inter_sample_safety=False)
+
+
 @pytest.fixture(scope="module")
 def compact3():
     problem = scenarios.get("compact", n_agents=3)
@@ -70,7 +75,7 @@ LOCAL_OPTIMUM = pytest.mark.xfail(
 def test_stage1_agrees_with_the_baseline(compact3, baseline, solver):
     """Within 0.1 % of the straightforward Opti solve, or better (both are local solvers)."""
     problem, weights = compact3
-    fast = solve_stage1(problem, weights, planners.SolverCache(), solver=solver)
+    fast = solve_stage1(problem, weights, sampled_only(solver), planners.SolverCache())
     assert fast.record.success, fast.record
     stage1_feasible(problem, fast)
     assert_not_above(fast.objective, baseline.objective, 1e-3, (0.005, 0.01))
@@ -81,8 +86,8 @@ def test_scp_matches_ipopt_on_the_nominal_case():
     lam = as_report_multipliers(scenarios.nominal_multipliers(), 3)
     weights = [reported_weights(a, lam[i]) for i, a in enumerate(problem.agents)]
     cache = planners.SolverCache()
-    ipopt = solve_stage1(problem, weights, cache, solver="ipopt")
-    scp = solve_stage1(problem, weights, cache, solver="scp")
+    ipopt = solve_stage1(problem, weights, sampled_only("ipopt"), cache)
+    scp = solve_stage1(problem, weights, sampled_only("scp"), cache)
     assert scp.record.return_status == "converged"
     stage1_feasible(problem, scp)
     assert abs(scp.objective - ipopt.objective) <= 1e-3 * abs(ipopt.objective)
@@ -113,7 +118,9 @@ def test_scp_recovers_from_a_guess_whose_tangent_qp_is_infeasible():
     states, controls = initial_guess(problem)
     states, controls = states.copy(), controls.copy()
     states[1, 1:-1], controls[1] = states[0, 1:-1], controls[0]
-    result = solve_stage1(problem, weights, planners.SolverCache(), TrajectorySet(states, controls), "scp")
+    result = solve_stage1(
+        problem, weights, sampled_only("scp"), planners.SolverCache(), TrajectorySet(states, controls)
+    )
     assert result.record.success, result.record
     assert result.record.return_status.startswith("converged (") and "elastic" in result.record.return_status
     stage1_feasible(problem, result)
@@ -129,10 +136,10 @@ def test_the_order_search_is_not_above_ipopt_on_scaling_five_with_the_misreport(
     lam = as_report_multipliers(scenarios.nominal_multipliers(5), 5)
     weights = [reported_weights(a, lam[i]) for i, a in enumerate(problem.agents)]
     cache = planners.SolverCache()
-    ipopt = solve_stage1(problem, weights, cache, solver="ipopt")
+    ipopt = solve_stage1(problem, weights, sampled_only("ipopt"), cache)
     assert ipopt.record.success, ipopt.record
     results = [
-        solve_stage1(problem, weights, cache, TrajectorySet(*initial_guess(problem, order)), "scp")
+        solve_stage1(problem, weights, sampled_only("scp"), cache, TrajectorySet(*initial_guess(problem, order)))
         for order in candidate_orders(problem, 2)
     ]
     assert all(r.record.success for r in results), [r.record for r in results]

@@ -1,4 +1,4 @@
-"""The retries of the corridor and joint QPs (planners.mechanism.allocation.with_fallbacks): PIQP with the
+"""The retries of the corridor and joint QPs (planners.solvers.retries.with_fallbacks): PIQP with the
 regularization floor 1e-8, PIQP with the equality rows condensed in its KKT matrix, then IPOPT."""
 
 from __future__ import annotations
@@ -9,9 +9,12 @@ import numpy as np
 import pytest
 
 import planners
-from planners.corridors.corridor_qp import PIQP_CONDENSED, PIQP_FLOOR
-from planners.mechanism.allocation import QP_RETRIES, with_fallbacks
 from planners.results import SolveRecord
+from planners.solvers.retries import with_fallbacks
+from planners.solvers.settings import CORRIDOR_QP_CHAIN, PIQP_CONDENSED, PIQP_FLOOR
+
+PIQP_CHAIN = CORRIDOR_QP_CHAIN["piqp"]
+FLOOR, CONDENSED = PIQP_FLOOR.name, PIQP_CONDENSED.name
 
 
 @dataclass(frozen=True)
@@ -30,30 +33,24 @@ def solver(outcomes: dict[str, bool], calls: list[str]):
 
 def test_success_needs_no_fallback():
     calls = []
-    result = with_fallbacks(
-        "piqp", solver({"piqp": True, PIQP_FLOOR: True, PIQP_CONDENSED: True, "ipopt": True}, calls)
-    )
+    result = with_fallbacks(PIQP_CHAIN, solver({"piqp": True, FLOOR: True, CONDENSED: True, "ipopt": True}, calls))
     assert calls == ["piqp"] and result.record.return_status == "solved"
 
 
 def test_a_failed_piqp_qp_is_retried_with_the_floor_first():
     calls = []
-    result = with_fallbacks(
-        "piqp", solver({"piqp": False, PIQP_FLOOR: True, PIQP_CONDENSED: True, "ipopt": True}, calls)
-    )
-    assert calls == ["piqp", PIQP_FLOOR] and result.record.success
-    assert result.record.return_status == f"{PIQP_FLOOR} after piqp (max iterations reached): solved"
+    result = with_fallbacks(PIQP_CHAIN, solver({"piqp": False, FLOOR: True, CONDENSED: True, "ipopt": True}, calls))
+    assert calls == ["piqp", FLOOR] and result.record.success
+    assert result.record.return_status == f"{FLOOR} after piqp (max iterations reached): solved"
     assert result.record.seconds == pytest.approx(1.0)
 
 
 def test_then_with_the_condensed_kkt():
     calls = []
-    result = with_fallbacks(
-        "piqp", solver({"piqp": False, PIQP_FLOOR: False, PIQP_CONDENSED: True, "ipopt": True}, calls)
-    )
-    assert calls == ["piqp", PIQP_FLOOR, PIQP_CONDENSED] and result.record.success
+    result = with_fallbacks(PIQP_CHAIN, solver({"piqp": False, FLOOR: False, CONDENSED: True, "ipopt": True}, calls))
+    assert calls == ["piqp", FLOOR, CONDENSED] and result.record.success
     assert result.record.return_status == (
-        f"{PIQP_CONDENSED} after {PIQP_FLOOR} (max iterations reached) after piqp (max iterations reached): solved"
+        f"{CONDENSED} after {FLOOR} (max iterations reached) after piqp (max iterations reached): solved"
     )
     assert result.record.seconds == pytest.approx(1.5)
 
@@ -61,12 +58,12 @@ def test_then_with_the_condensed_kkt():
 @pytest.mark.parametrize("ipopt_ok", [True, False])
 def test_then_with_ipopt_and_says_so(ipopt_ok):
     calls = []
-    outcomes = {"piqp": False, PIQP_FLOOR: False, PIQP_CONDENSED: False, "ipopt": ipopt_ok}
-    result = with_fallbacks("piqp", solver(outcomes, calls))
-    assert calls == ["piqp", PIQP_FLOOR, PIQP_CONDENSED, "ipopt"]
+    outcomes = {"piqp": False, FLOOR: False, CONDENSED: False, "ipopt": ipopt_ok}
+    result = with_fallbacks(PIQP_CHAIN, solver(outcomes, calls))
+    assert calls == ["piqp", FLOOR, CONDENSED, "ipopt"]
     assert result.record.success is ipopt_ok
     assert result.record.return_status.startswith(
-        f"ipopt after {PIQP_CONDENSED} (max iterations reached) after {PIQP_FLOOR} (max iterations reached) "
+        f"ipopt after {CONDENSED} (max iterations reached) after {FLOOR} (max iterations reached) "
         "after piqp (max iterations reached): "
     )
     assert result.record.seconds == pytest.approx(2.0)
@@ -74,11 +71,11 @@ def test_then_with_ipopt_and_says_so(ipopt_ok):
 
 def test_explicit_retries_and_the_ipopt_backend():
     calls = []
-    result = with_fallbacks("piqp", solver({"piqp": False, "ipopt": True}, calls), retries=("ipopt",))
+    result = with_fallbacks(("piqp", "ipopt"), solver({"piqp": False, "ipopt": True}, calls))
     assert calls == ["piqp", "ipopt"] and result.record.return_status.startswith("ipopt after piqp (")
     calls = []
-    result = with_fallbacks("ipopt", solver({"ipopt": False}, calls))
-    assert calls == ["ipopt"] and not result.record.success and QP_RETRIES["ipopt"] == ()
+    result = with_fallbacks(CORRIDOR_QP_CHAIN["ipopt"], solver({"ipopt": False}, calls))
+    assert calls == ["ipopt"] and not result.record.success and CORRIDOR_QP_CHAIN["ipopt"] == ("ipopt",)
 
 
 def test_the_stalled_stage2_qp_of_scaling_five_solves_with_the_floor():
@@ -91,7 +88,7 @@ def test_the_stalled_stage2_qp_of_scaling_five_solves_with_the_floor():
     assert outcome.ok, outcome.message
     stage2 = [r for r in outcome.solver_records if r.stage == "stage2"]
     retried = [r for r in stage2 if "after" in r.return_status]
-    assert [r.return_status.split(":")[0] for r in retried] == [f"{PIQP_FLOOR} after piqp (max iterations reached)"]
+    assert [r.return_status.split(":")[0] for r in retried] == [f"{FLOOR} after piqp (max iterations reached)"]
     assert retried[0].success and all(r.success for r in stage2)
     assert not any(r.return_status.startswith("ipopt") for r in outcome.solver_records)
     assert np.isfinite(outcome.social_valuation)
@@ -115,7 +112,7 @@ def test_the_qp_neither_floor_solves_solves_with_the_condensed_kkt():
     stage2 = [r for r in allocation.records if r.stage == "stage2"]
     retried = [r for r in stage2 if "after" in r.return_status]
     assert [r.return_status.split(":")[0] for r in retried] == [
-        f"{PIQP_CONDENSED} after {PIQP_FLOOR} (max iterations reached) after piqp (max iterations reached)"
+        f"{CONDENSED} after {FLOOR} (max iterations reached) after piqp (max iterations reached)"
     ]
     assert all(r.success for r in stage2)
     assert not any(r.return_status.startswith("ipopt") for r in allocation.records)

@@ -66,7 +66,7 @@ def test_the_start_is_the_reduced_problems_reference_stage1():
     start = reference_starts.reference_start(reduced, None, options, SolverCache())
     weights = [reference_type(a) for a in reduced.agents]
     guess = TrajectorySet(*initial_guess(reduced))
-    alone = solve_stage1(reduced, weights, SolverCache(), guess, "scp", True, options.stage1_max_iter)
+    alone = solve_stage1(reduced, weights, options, SolverCache(), guess)
     assert alone.record.success
     assert np.array_equal(start.states, alone.trajectories.states)
     assert not np.array_equal(start.states, guess.states)

@@ -1,0 +1,165 @@
+"""Every solver setting of the package, each written once: IPOPT on the Stage-1 NLP, the SCP's
+PIQP QPs, the corridor and joint QPs (PIQP or IPOPT through CasADi), the QP profiles and the
+retry chains. The modules that build solvers read them from here; ``tests/test_layout.py`` checks
+that no other module of the packages writes one of these values as a literal solver option.
+
+Why each value (measured; the numbers are in docs/performance.md):
+
+- IPOPT's MUMPS without its own (permuting) scaling and with AMF ordering is 2-3x faster per
+  iteration and needs fewer iterations on the banded Stage-1 KKT, and ended at equal or lower
+  objectives than the defaults on the nominal and Monte Carlo cases.
+- PIQP's regularization floor :data:`PIQP_REGULARIZATION_FLOOR` = 1e-8 instead of its 1e-10 for
+  the SCP's QPs and the joint QP: the separation rows of consecutive steps are nearly parallel and
+  a x100 report scales the Hessian unevenly; at the default floor the KKT factorization stalled to
+  the iteration limit (paper-scaling N = 4 truthful and N = 5 with the misreport; every x10 / x100
+  P6 step on paper-nominal fell back to IPOPT); 1e-7 fails more often.
+- 20 Ruiz preconditioner iterations instead of PIQP's 10 in the corridor and joint QPs: with a x100
+  report a joint QP otherwise took 10x longer (0.8 s instead of 0.09 s on paper-nominal); 30 and 50
+  end the same.
+- The corridor QP's retries: a Stage-2 QP beside a x100 report that stalled to the limit at the
+  default floor solved in 33 ms at the floor 1e-8 (paper-scaling N = 5); four stalled QPs of the
+  paper-scaling bench (N = 5, 10, 15) all solve with the equality rows condensed in PIQP's KKT
+  (0.04-0.27 s), two of which stall at the floor too.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Literal
+
+# -- IPOPT -----------------------------------------------------------------------------------------
+#: IPOPT's tolerances on the Stage-1 NLP (and the Opti baseline's, so the two compare like for like)
+NLP_TOLERANCE = 1e-8
+#: IPOPT's iteration limit on the Stage-1 NLP (``MechanismOptions.stage1_max_iter``'s default)
+NLP_MAX_ITER = 3000
+#: the CasADi options of IPOPT on the Stage-1 NLP (``ipopt.max_iter`` is set per solver)
+IPOPT_NLP_OPTIONS: dict[str, Any] = {
+    "ipopt.print_level": 0,
+    "ipopt.sb": "yes",
+    "ipopt.tol": NLP_TOLERANCE,
+    "ipopt.constr_viol_tol": NLP_TOLERANCE,
+    "ipopt.mu_strategy": "adaptive",
+    "ipopt.mumps_permuting_scaling": 0,
+    "ipopt.mumps_scaling": 0,
+    "ipopt.mumps_pivot_order": 2,
+    "print_time": False,
+}
+#: IPOPT's return statuses that count as solved
+IPOPT_ACCEPTED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+#: IPOPT's tolerances on a corridor or joint QP
+QP_IPOPT_TOLERANCE = 1e-9
+#: the CasADi options of IPOPT on a corridor or joint QP (``ipopt.max_iter`` is set per solver)
+IPOPT_QP_OPTIONS: dict[str, Any] = {
+    "ipopt.print_level": 0,
+    "ipopt.sb": "yes",
+    "ipopt.tol": QP_IPOPT_TOLERANCE,
+    "ipopt.constr_viol_tol": QP_IPOPT_TOLERANCE,
+    "ipopt.hessian_constant": "yes",
+    "ipopt.jac_c_constant": "yes",
+    "ipopt.jac_d_constant": "yes",
+    "ipopt.mu_strategy": "adaptive",
+    "print_time": False,
+}
+
+# -- PIQP ------------------------------------------------------------------------------------------
+#: PIQP's regularization floor for the SCP's QPs, the joint QP and the corridor QP's first retry
+PIQP_REGULARIZATION_FLOOR = 1e-8
+#: iteration limit of a corridor or joint QP (``MechanismOptions.qp_max_iter``'s default)
+QP_MAX_ITER = 1000
+#: PIQP's settings in a corridor or joint QP (``max_iter`` is set per solver)
+PIQP_QP_SETTINGS: dict[str, Any] = {"verbose": False, "eps_abs": 1e-8, "eps_rel": 1e-9, "preconditioner_iter": 20}
+#: iteration limits of the SCP's QPs, and of its extrapolated trial QPs (a trial that PIQP cannot
+#: solve quickly is dropped)
+SCP_QP_MAX_ITER = 500
+SCP_TRIAL_MAX_ITER = 100
+#: PIQP's relative tolerance in the SCP's QPs is its absolute one over this
+SCP_EPS_REL_DIVISOR = 10
+
+
+@dataclass(frozen=True)
+class SCPSettings:
+    """Settings of the SCP Stage 1 (:class:`planners.stage1.scp.CentralSCP`).
+
+    Stopping rule, on a plain fine step: ``|J^l - J^{l+1}| <= rtol max(1, |J^l|)`` and either
+    every position moved less than ``step_tol`` (m) or the NLP's KKT residual at the new iterate
+    is at most ``kkt_tol`` relative to the cost gradient (the QP's multipliers times the change of
+    the row directions, zero at a fixed point). Positions drift where the cost is flat, so the step
+    rule alone can bind long after the fixed point is certified; controls are not compared.
+
+    Early QPs are solved to ``coarse_eps`` until the cost changes by less than ``switch_rtol``;
+    the rest (and the returned solution) to ``fine_eps``.
+
+    A fine QP that fails is retried coarse (the step counts, but convergence is only declared on
+    a fine step). A QP that fails at an iterate violating a separation row (an infeasible guess)
+    is retried *elastic*: each separation row gets a slack ``s >= 0`` priced ``elastic_penalty``
+    per metre in the normalized cost (``c J(z) + rho 1's``), so it is always feasible; ``rho``
+    grows by ``elastic_growth`` after each elastic QP that still needs slack. A step whose slack
+    is zero lands on a feasible iterate (the tangent rows are an inner approximation).
+
+    Screening: a QP carries the rows of items with margin ``<= screen_margin`` (m) at the
+    iterate (``inf``: every row, the unscreened SCP); rows it left out that the solution violates
+    by more than ``add_tol`` (m) are added and the QP re-solved. ``kkt`` is PIQP's KKT backend.
+
+    Extrapolation (fine phase): the rows ``n'Q^m(z) >= d`` are an inner approximation for *any*
+    unit directions ``n``, so a trial QP takes them from ``z^l + beta (z^l - z^{l-1})``; it is kept
+    when its cost is below ``J(z^l)`` (then ``beta`` doubles, up to ``extrapolation_max``), else the
+    plain step is taken and ``beta`` resets to ``extrapolation`` (0: off). Every kept iterate is
+    feasible and the cost still decreases monotonically; convergence is only declared on a plain step.
+    """
+
+    max_iterations: int = 100
+    rtol: float = 1e-7
+    step_tol: float = 1e-2
+    coarse_eps: float = 1e-5
+    fine_eps: float = 1e-9
+    switch_rtol: float = 1e-4
+    elastic_penalty: float = 1e2
+    elastic_growth: float = 10.0
+    feasibility_tol: float = 1e-4  # m: well inside the margin delta, above the coarse QP residuals
+    screen_margin: float = 1.0
+    add_tol: float = 1e-6
+    kkt: str = "sparse_ldlt"
+    extrapolation: float = 1.0
+    kkt_tol: float = 1e-3
+    extrapolation_max: float = 8.0
+
+
+# -- QP profiles and their retry chains -------------------------------------------------------------
+QpBackend = Literal["piqp", "ipopt"]
+
+
+@dataclass(frozen=True)
+class QpProfile:
+    """How one attempt at a corridor or joint QP is solved: the CasADi backend and the PIQP settings
+    it changes over :data:`PIQP_QP_SETTINGS` (``name`` is what solver records call the attempt)."""
+
+    name: str
+    backend: QpBackend
+    piqp: tuple[tuple[str, Any], ...] = ()
+
+    def casadi_options(self, max_iter: int) -> dict[str, Any]:
+        """The options of ``casadi.qpsol`` (PIQP) or ``casadi.nlpsol`` (IPOPT) with the limit ``max_iter``."""
+        if self.backend == "ipopt":
+            return {**IPOPT_QP_OPTIONS, "ipopt.max_iter": max_iter}
+        piqp = {**PIQP_QP_SETTINGS, "max_iter": max_iter, **dict(self.piqp)}
+        return {"error_on_fail": False, "print_time": False, "piqp": piqp}
+
+
+PIQP = QpProfile("piqp", "piqp")
+#: PIQP with the regularization floor :data:`PIQP_REGULARIZATION_FLOOR` instead of its default 1e-10
+PIQP_FLOOR = QpProfile("piqp_floor", "piqp", (("reg_lower_limit", PIQP_REGULARIZATION_FLOOR),))
+#: PIQP with the equality rows condensed into its KKT matrix
+PIQP_CONDENSED = QpProfile("piqp_condensed", "piqp", (("kkt_solver", "sparse_ldlt_eq_cond"),))
+IPOPT = QpProfile("ipopt", "ipopt")
+QP_PROFILES: dict[str, QpProfile] = {p.name: p for p in (PIQP, PIQP_FLOOR, PIQP_CONDENSED, IPOPT)}
+#: the attempts at a corridor QP for each ``qp_backend``: the first, then the retries while it fails
+CORRIDOR_QP_CHAIN: dict[str, tuple[str, ...]] = {
+    "piqp": (PIQP.name, PIQP_FLOOR.name, PIQP_CONDENSED.name, IPOPT.name),
+    "ipopt": (IPOPT.name,),
+}
+#: the joint QP's: PIQP at the floor from the start, then IPOPT
+JOINT_QP_CHAIN: dict[str, tuple[str, ...]] = {"piqp": (PIQP_FLOOR.name, IPOPT.name), "ipopt": (IPOPT.name,)}
+#: the PIQP retries of a corridor QP (what ``aam-vcg bench`` counts as ``qp_retries``)
+PIQP_RETRIES: tuple[str, ...] = tuple(
+    name for name in CORRIDOR_QP_CHAIN["piqp"][1:] if QP_PROFILES[name].backend == "piqp"
+)
