@@ -19,6 +19,7 @@ import casadi as ca
 import numpy as np
 
 from planners.cost import trajectory_cost
+from planners.geometry.margins import obstacle_clearances, separation_distance
 from planners.problem import Problem
 from planners.results import SolveRecord, Stage1Result, TrajectorySet
 from planners.solvers.settings import IPOPT_ACCEPTED, NLP_MAX_ITER, NLP_TOLERANCE
@@ -58,13 +59,12 @@ def solve_stage1_opti(problem: Problem, weights: list[tuple[np.ndarray, np.ndarr
         opti.subject_to(opti.bounded(-dyn.u_max, ca.vec(U[i]), dyn.u_max))
         line = np.linspace(agent.x0[:2], agent.goal[:2], T + 1).T  # cold start: the straight line
         opti.set_initial(X[i][:2, :], line)
-    pair = 2 * problem.radius + problem.separation_margin
+    pair, clearances = separation_distance(problem), obstacle_clearances(problem)
     for k in range(1, T + 1):
         for i in range(n):
             for j in range(i + 1, n):
                 opti.subject_to(ca.sumsqr(X[i][:2, k] - X[j][:2, k]) >= pair**2)
-            for o in problem.obstacles:
-                clearance = o.radius + problem.radius + problem.separation_margin
+            for o, clearance in zip(problem.obstacles, clearances, strict=True):
                 opti.subject_to(ca.sumsqr(X[i][:2, k] - ca.DM(o.center)) >= clearance**2)
     opti.minimize(cost)
     opti.solver("ipopt", {"print_time": False}, BASELINE_IPOPT_OPTIONS)

@@ -43,16 +43,9 @@ from planners.problem import AgentSpec, Dynamics
 from planners.results import AgentPlan, SolveRecord
 from planners.solvers.bounds import trajectory_bounds
 from planners.solvers.layout import TrajectoryLayout
+from planners.solvers.parameters import ParameterBlocks, weight_values
 from planners.solvers.settings import QP_MAX_ITER, QP_PROFILES
-from planners.solvers.symbolic import (
-    bezier_points,
-    dynamics_rows,
-    flatten_weights,
-    select,
-    trajectory_cost_expr,
-    weight_parameters,
-    weight_symbols_flat,
-)
+from planners.solvers.symbolic import bezier_points, dynamics_rows, select, trajectory_cost_expr
 
 
 @dataclass(frozen=True)
@@ -117,42 +110,28 @@ class CorridorQP:
         self.layout = TrajectoryLayout(1, T, extra_per_step=0 if fixed else n_b)
         z = ca.SX.sym("z", self.layout.size)
         s_idx, u_idx = self.layout.state_index[0], self.layout.control_index[0]
-        mu_fixed = ca.SX.sym("mixing", n_b * (T + 1) if fixed else 0)  # [other b][step k]
+        n_i = T if shape.inter_sample else 0  # intervals with inter-sample rows
+        # the parameters, in the order of p; each is ordered [other b or obstacle o][step k][point m]
+        self.parameters = blocks = ParameterBlocks()
+        goal, Q, Qf, R = blocks.weights("")
+        normal = blocks.points("normal", 2, n_b * (T + 1))
+        offset = blocks.vector("offset", n_b * (T + 1))
+        gap = blocks.vector("gap", n_b * (T + 1))
+        obs_normal = blocks.points("obstacle_normal", 2, n_o * (T + 1))
+        obs_offset = blocks.vector("obstacle_offset", n_o * (T + 1))
+        tie_break = blocks.vector("tie_break", 1)
+        cost_scale = blocks.vector("cost_scale", 1)
+        i_normal = blocks.points("interval_normal", 2, n_b * n_i)
+        i_offset = blocks.vector("interval_offset", 3 * n_b * n_i)
+        i_gap = blocks.vector("interval_gap", 3 * n_b * n_i)
+        i_obs_normal = blocks.points("interval_obstacle_normal", 2, n_o * n_i)
+        i_obs_offset = blocks.vector("interval_obstacle_offset", n_o * n_i)
+        mu_fixed = blocks.vector("mixing", n_b * (T + 1) if fixed else 0)
 
         def mu_of(k: int, b: int) -> ca.SX:
             """``mu_ab,k``: the parameter when fixed, else the decision variable."""
             return mu_fixed[b * (T + 1) + k] if fixed else z[int(self.layout.extra_index[k, b])]
 
-        goal, Q, Qf, R = weight_parameters("agent")
-        normal = ca.SX.sym("normal", 2, n_b * (T + 1))
-        offset = ca.SX.sym("offset", n_b * (T + 1))
-        gap = ca.SX.sym("gap", n_b * (T + 1))
-        obs_normal = ca.SX.sym("obstacle_normal", 2, n_o * (T + 1))
-        obs_offset = ca.SX.sym("obstacle_offset", n_o * (T + 1))
-        tie_break = ca.SX.sym("tie_break")
-        cost_scale = ca.SX.sym("cost_scale")
-        n_i = T if shape.inter_sample else 0  # intervals with inter-sample rows
-        i_normal = ca.SX.sym("interval_normal", 2, n_b * n_i)
-        i_offset = ca.SX.sym("interval_offset", 3 * n_b * n_i)
-        i_gap = ca.SX.sym("interval_gap", 3 * n_b * n_i)
-        i_obs_normal = ca.SX.sym("interval_obstacle_normal", 2, n_o * n_i)
-        i_obs_offset = ca.SX.sym("interval_obstacle_offset", n_o * n_i)
-        params = ca.vertcat(
-            weight_symbols_flat(goal, Q, Qf, R),
-            ca.vec(normal),
-            offset,
-            gap,
-            ca.vec(obs_normal),
-            obs_offset,
-            tie_break,
-            cost_scale,
-            ca.vec(i_normal),
-            i_offset,
-            i_gap,
-            ca.vec(i_obs_normal),
-            i_obs_offset,
-            mu_fixed,
-        )
         cost = trajectory_cost_expr(z, s_idx, u_idx, goal, Q, Qf, R)
         if n_b and not fixed:
             objective = cost_scale * cost + tie_break * ca.sum1(select(z, self.layout.extra_index))
@@ -185,7 +164,7 @@ class CorridorQP:
         n_dyn = 4 * T
         self._lbg = np.concatenate([np.zeros(n_dyn), np.full(len(pair_rows), -np.inf), np.zeros(len(obstacle_rows))])
         self._ubg = np.concatenate([np.zeros(n_dyn), np.zeros(len(pair_rows)), np.full(len(obstacle_rows), np.inf)])
-        prob = {"x": z, "p": params, "f": objective, "g": ca.vertcat(*g)}
+        prob = {"x": z, "p": blocks.vector_symbol, "f": objective, "g": ca.vertcat(*g)}
         profile = QP_PROFILES[shape.profile]
         options = profile.casadi_options(shape.max_iter)
         if profile.backend == "ipopt":
@@ -222,19 +201,20 @@ class CorridorQP:
         z0 = np.clip(self.layout.pack(guess_states[None], guess_controls[None], mu_guess), lbz, ubz)
         nominal_cost = trajectory_cost(guess_states, guess_controls, agent.goal, *weights)
         n_mu = max(mixing_low.size, 1)
-        params = np.concatenate(
-            [
-                flatten_weights(agent.goal, *weights),
-                rows.normal.reshape(-1, 2).T.ravel(order="F"),
-                rows.offset.ravel(),
-                rows.gap.ravel(),
-                rows.obstacle_normal.reshape(-1, 2).T.ravel(order="F"),
-                rows.obstacle_offset.ravel(),
-                [tie_break / n_mu, 1.0 / max(nominal_cost, 1.0)],
-                *self._interval_parameters(rows),
-                mixing_low.ravel() if fixed else [],
-            ]
-        )
+        values = {
+            **weight_values("", agent.goal, weights),
+            "normal": rows.normal,
+            "offset": rows.offset,
+            "gap": rows.gap,
+            "obstacle_normal": rows.obstacle_normal,
+            "obstacle_offset": rows.obstacle_offset,
+            "tie_break": tie_break / n_mu,
+            "cost_scale": 1.0 / max(nominal_cost, 1.0),
+            **self._interval_values(rows),
+        }
+        if fixed:
+            values["mixing"] = mixing_low
+        params = self.parameters.pack(values)
         started = time.perf_counter()
         sol = self._solver(x0=z0, p=params, lbx=lbz, ubx=ubz, lbg=self._lbg, ubg=self._ubg)
         seconds = time.perf_counter() - started
@@ -248,15 +228,15 @@ class CorridorQP:
         cost = trajectory_cost(states[0], controls[0], agent.goal, *weights)
         return AgentPlan(states[0], controls[0], mixing, cost, record)
 
-    def _interval_parameters(self, rows: CorridorData) -> list[np.ndarray]:
+    def _interval_values(self, rows: CorridorData) -> dict[str, np.ndarray]:
         if not self.shape.inter_sample:
-            return []
+            return {}
         if rows.interval_normal is None:
             raise ValueError("this corridor QP has inter-sample rows: the halfspaces need nominal states")
-        return [
-            rows.interval_normal.reshape(-1, 2).T.ravel(order="F"),
-            rows.interval_offset.ravel(),
-            rows.interval_gap.ravel(),
-            rows.interval_obstacle_normal.reshape(-1, 2).T.ravel(order="F"),
-            rows.interval_obstacle_offset.ravel(),
-        ]
+        return {
+            "interval_normal": rows.interval_normal,
+            "interval_offset": rows.interval_offset,
+            "interval_gap": rows.interval_gap,
+            "interval_obstacle_normal": rows.interval_obstacle_normal,
+            "interval_obstacle_offset": rows.interval_obstacle_offset,
+        }

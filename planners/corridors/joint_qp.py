@@ -30,16 +30,9 @@ from planners.problem import Dynamics, Problem
 from planners.results import SolveRecord, TrajectorySet
 from planners.solvers.bounds import trajectory_bounds
 from planners.solvers.layout import TrajectoryLayout
+from planners.solvers.parameters import ParameterBlocks, weight_values
 from planners.solvers.settings import QP_MAX_ITER, QP_PROFILES
-from planners.solvers.symbolic import (
-    bezier_points,
-    dynamics_rows,
-    flatten_weights,
-    select,
-    trajectory_cost_expr,
-    weight_parameters,
-    weight_symbols_flat,
-)
+from planners.solvers.symbolic import bezier_points, dynamics_rows, select, trajectory_cost_expr
 
 
 @dataclass(frozen=True)
@@ -73,41 +66,26 @@ class JointCorridorQP:
         self.layout = TrajectoryLayout(n, T, extra_per_step=n_p)
         z = ca.SX.sym("z", self.layout.size)
         s_idx, u_idx, mu_idx = self.layout.state_index, self.layout.control_index, self.layout.extra_index
-        weights, cost = [], 0
-        for i in range(n):
-            goal, Q, Qf, R = weight_parameters(f"a{i}")
-            weights.append(weight_symbols_flat(goal, Q, Qf, R))
-            cost += trajectory_cost_expr(z, s_idx[i], u_idx[i], goal, Q, Qf, R)
-        normal = ca.SX.sym("normal", 2, n_p * (T + 1))
-        anchor = ca.SX.sym("anchor", n_p * (T + 1))  # s_ij = n_ij' p_i (nominal)
-        gap = ca.SX.sym("gap", n_p * (T + 1))
-        obs_normal = ca.SX.sym("obstacle_normal", 2, n * n_o * (T + 1))
-        obs_offset = ca.SX.sym("obstacle_offset", n * n_o * (T + 1))
-        radius = ca.SX.sym("corridor_radius")
-        tie_break = ca.SX.sym("tie_break")
-        cost_scale = ca.SX.sym("cost_scale")
         n_i = T if shape.inter_sample else 0  # intervals with inter-sample rows
-        i_normal = ca.SX.sym("interval_normal", 2, n_p * n_i)
-        i_anchor = ca.SX.sym("interval_anchor", 3 * n_p * n_i)
-        i_gap = ca.SX.sym("interval_gap", 3 * n_p * n_i)
-        i_obs_normal = ca.SX.sym("interval_obstacle_normal", 2, n * n_o * n_i)
-        i_obs_offset = ca.SX.sym("interval_obstacle_offset", n * n_o * n_i)
-        params = ca.vertcat(
-            *weights,
-            ca.vec(normal),
-            anchor,
-            gap,
-            ca.vec(obs_normal),
-            obs_offset,
-            radius,
-            tie_break,
-            cost_scale,
-            ca.vec(i_normal),
-            i_anchor,
-            i_gap,
-            ca.vec(i_obs_normal),
-            i_obs_offset,
-        )
+        # the parameters, in the order of p; each is ordered [pair q or (agent, obstacle)][step k][point m]
+        self.parameters = blocks = ParameterBlocks()
+        cost = 0
+        for i in range(n):
+            goal, Q, Qf, R = blocks.weights(f"a{i}_")
+            cost += trajectory_cost_expr(z, s_idx[i], u_idx[i], goal, Q, Qf, R)
+        normal = blocks.points("normal", 2, n_p * (T + 1))
+        anchor = blocks.vector("anchor", n_p * (T + 1))  # s_ij = n_ij' p_i (nominal)
+        gap = blocks.vector("gap", n_p * (T + 1))
+        obs_normal = blocks.points("obstacle_normal", 2, n * n_o * (T + 1))
+        obs_offset = blocks.vector("obstacle_offset", n * n_o * (T + 1))
+        radius = blocks.vector("corridor_radius", 1)
+        tie_break = blocks.vector("tie_break", 1)
+        cost_scale = blocks.vector("cost_scale", 1)
+        i_normal = blocks.points("interval_normal", 2, n_p * n_i)
+        i_anchor = blocks.vector("interval_anchor", 3 * n_p * n_i)
+        i_gap = blocks.vector("interval_gap", 3 * n_p * n_i)
+        i_obs_normal = blocks.points("interval_obstacle_normal", 2, n * n_o * n_i)
+        i_obs_offset = blocks.vector("interval_obstacle_offset", n * n_o * n_i)
         mu_all = select(z, mu_idx)
         objective = cost_scale * cost + (tie_break * ca.sumsqr(mu_all - 0.5) if n_p else 0)
 
@@ -155,7 +133,7 @@ class JointCorridorQP:
         g += rows
         self._lbg = np.concatenate(lbg + [np.array(lo)])
         self._ubg = np.concatenate(ubg + [np.array(hi)])
-        prob = {"x": z, "p": params, "f": objective, "g": ca.vertcat(*g)}
+        prob = {"x": z, "p": blocks.vector_symbol, "f": objective, "g": ca.vertcat(*g)}
         profile = QP_PROFILES[shape.profile]
         options = profile.casadi_options(shape.max_iter)
         if profile.backend == "ipopt":
@@ -188,20 +166,27 @@ class JointCorridorQP:
             trajectory_cost(nominal.states[i], nominal.controls[i], a.goal, *weights[i])
             for i, a in enumerate(problem.agents)
         )
-        pick = (lambda arr: np.stack([arr[i, j] for i, j in self.pairs])) if self.pairs else None
         n_mu = max(len(self.pairs) * (T + 1), 1)
-        params = np.concatenate(
-            [
-                *[flatten_weights(a.goal, *weights[i]) for i, a in enumerate(problem.agents)],
-                pick(halfspaces.normal).reshape(-1, 2).T.ravel(order="F") if self.pairs else [],
-                pick(halfspaces.anchor).ravel() if self.pairs else [],
-                pick(halfspaces.gap).ravel() if self.pairs else [],
-                halfspaces.obstacle_normal.reshape(-1, 2).T.ravel(order="F"),
-                halfspaces.obstacle_offset.ravel(),
-                [halfspaces.radius, tie_break / n_mu, 1.0 / max(nominal_cost, 1.0)],
-                *self._interval_parameters(halfspaces),
-            ]
-        )
+        values = {
+            **{
+                k: v
+                for i, a in enumerate(problem.agents)
+                for k, v in weight_values(f"a{i}_", a.goal, weights[i]).items()
+            },
+            **self._pair_values(halfspaces, ("normal", "anchor", "gap")),
+            "obstacle_normal": halfspaces.obstacle_normal,
+            "obstacle_offset": halfspaces.obstacle_offset,
+            "corridor_radius": halfspaces.radius,
+            "tie_break": tie_break / n_mu,
+            "cost_scale": 1.0 / max(nominal_cost, 1.0),
+        }
+        if self.shape.inter_sample:
+            if not halfspaces.inter_sample:
+                raise ValueError("this joint QP has inter-sample rows: the halfspaces need nominal states")
+            values.update(self._pair_values(halfspaces, ("interval_normal", "interval_anchor", "interval_gap")))
+            values["interval_obstacle_normal"] = halfspaces.interval_obstacle_normal
+            values["interval_obstacle_offset"] = halfspaces.interval_obstacle_offset
+        params = self.parameters.pack(values)
         started = time.perf_counter()
         sol = self._solver(x0=z0, p=params, lbx=lbz, ubx=ubz, lbg=self._lbg, ubg=self._ubg)
         seconds = time.perf_counter() - started
@@ -220,22 +205,8 @@ class JointCorridorQP:
         )
         return JointSolution(TrajectorySet(states, controls), mixing, record)
 
-    def _interval_parameters(self, halfspaces: Halfspaces) -> list[np.ndarray]:
-        if not self.shape.inter_sample:
-            return []
-        if not halfspaces.inter_sample:
-            raise ValueError("this joint QP has inter-sample rows: the halfspaces need nominal states")
-        hs, pairs = halfspaces, self.pairs
-        if not pairs:
-            normal = anchor = gap = np.zeros(0)
-        else:
-            normal = np.stack([hs.interval_normal[i, j] for i, j in pairs]).reshape(-1, 2).T.ravel(order="F")
-            anchor = np.stack([hs.interval_anchor[i, j] for i, j in pairs]).ravel()
-            gap = np.stack([hs.interval_gap[i, j] for i, j in pairs]).ravel()
-        return [
-            normal,
-            anchor,
-            gap,
-            hs.interval_obstacle_normal.reshape(-1, 2).T.ravel(order="F"),
-            hs.interval_obstacle_offset.ravel(),
-        ]
+    def _pair_values(self, halfspaces: Halfspaces, names: tuple[str, ...]) -> dict[str, np.ndarray]:
+        """``{name: halfspaces.<name>[i, j] stacked over the pairs}`` (the pair blocks' values)."""
+        if not self.pairs:
+            return {}
+        return {name: np.stack([getattr(halfspaces, name)[i, j] for i, j in self.pairs]) for name in names}

@@ -40,9 +40,7 @@ curve's midpoint; SCP: the best direction at the previous iterate), so the best 
 the mixing bounds ``[r_c/d_eff, 1 - r_c/d_eff]`` with ``d_eff = min(d_k, g^0, g^1, g^2)`` keep
 the nominal trajectory feasible for every reconciled split, as without the option.
 
-We use the corridor radius ``r_c = r + delta / 4`` (``delta`` the Stage-1 separation margin):
-corridors are then ``2r + delta/2`` apart, so executed trajectories clear ``2r`` after solver
-tolerance, and Stage 1's ``d >= 2r + delta`` still leaves the mixing bounds a non-empty interval.
+The rows use the corridor radius ``r_c = r + delta / 4`` (:mod:`planners.geometry.margins`).
 """
 
 from __future__ import annotations
@@ -52,12 +50,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from planners.geometry.bezier import bezier_control_points, separating_direction
+from planners.geometry.margins import corridor_radius
 from planners.problem import Problem
-
-
-def corridor_radius(problem: Problem) -> float:
-    """``r_c = r + delta / 4``."""
-    return problem.radius + problem.separation_margin / 4
 
 
 @dataclass(frozen=True, eq=False)

@@ -27,6 +27,7 @@ from planners.corridors.corridor_qp import CorridorData, CorridorShape
 from planners.corridors.joint_qp import JointShape
 from planners.cost import trajectory_cost
 from planners.geometry.halfspaces import Halfspaces, build_halfspaces, nominal_margins, reconcile_mixing
+from planners.geometry.margins import corridor_gap
 from planners.options import MechanismOptions
 from planners.problem import Problem, Weights
 from planners.results import AgentPlan, Allocation, SolveRecord, TrajectorySet
@@ -167,11 +168,6 @@ def costs_of(problem: Problem, weights: Weights, trajectories: TrajectorySet) ->
             for i, a in enumerate(problem.agents)
         ]
     )
-
-
-def corridor_gap(problem: Problem) -> float:
-    """``2 r + delta / 2``: the nominal separation corridors need (``d_ij >= 2 r_c``; Stage 1 keeps ``2r + delta``)."""
-    return 2 * problem.radius + problem.separation_margin / 2
 
 
 def nominal_gap_failure(problem: Problem, nominal: TrajectorySet) -> str:

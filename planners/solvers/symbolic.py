@@ -1,11 +1,11 @@
-"""CasADi building blocks shared by the NLP and the QPs: dynamics rows and the cost ``J_i``."""
+"""CasADi building blocks shared by the NLP and the QPs: dynamics rows, Bezier points and the cost ``J_i``."""
 
 from __future__ import annotations
 
 import casadi as ca
 import numpy as np
 
-from planners.problem import CONTROL_DIM, STATE_DIM, Dynamics
+from planners.problem import Dynamics
 
 
 def select(z: ca.SX, index: np.ndarray) -> ca.SX:
@@ -30,15 +30,6 @@ def bezier_points(z: ca.SX, state_index: np.ndarray, k: int, dt: float) -> list[
     return [x_k[:2], x_k[:2] + 0.5 * dt * x_k[2:], select(z, state_index[k + 1, :2])]
 
 
-def weight_parameters(prefix: str) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
-    """Symbols for one agent's goal and reported weights ``(goal, Q, Qf, R)``."""
-    goal = ca.SX.sym(f"{prefix}_goal", STATE_DIM)
-    Q = ca.SX.sym(f"{prefix}_Q", STATE_DIM, STATE_DIM)
-    Qf = ca.SX.sym(f"{prefix}_Qf", STATE_DIM, STATE_DIM)
-    R = ca.SX.sym(f"{prefix}_R", CONTROL_DIM, CONTROL_DIM)
-    return goal, Q, Qf, R
-
-
 def trajectory_cost_expr(
     z: ca.SX, state_index: np.ndarray, control_index: np.ndarray, goal: ca.SX, Q: ca.SX, Qf: ca.SX, R: ca.SX
 ) -> ca.SX:
@@ -51,12 +42,3 @@ def trajectory_cost_expr(
         total += ca.bilin(Q, e_k, e_k) + ca.bilin(R, u_k, u_k)
     e_T = select(z, state_index[horizon]) - goal
     return total + ca.bilin(Qf, e_T, e_T)
-
-
-def flatten_weights(goal: np.ndarray, Q: np.ndarray, Qf: np.ndarray, R: np.ndarray) -> np.ndarray:
-    """Numeric values in the order of :func:`weight_parameters` (column-major like CasADi)."""
-    return np.concatenate([goal, Q.ravel(order="F"), Qf.ravel(order="F"), R.ravel(order="F")])
-
-
-def weight_symbols_flat(goal: ca.SX, Q: ca.SX, Qf: ca.SX, R: ca.SX) -> ca.SX:
-    return ca.vertcat(goal, ca.vec(Q), ca.vec(Qf), ca.vec(R))

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from planners.geometry.margins import inflation
 from planners.problem import Problem
 
 GUESS_STAGGER_STEPS = 3
@@ -49,7 +50,7 @@ def smoothstep_positions(start: np.ndarray, goal: np.ndarray, landing_step: int,
 def push_out_of_obstacles(positions: np.ndarray, problem: Problem) -> np.ndarray:
     """Project points inside inflated obstacle discs radially onto their boundary."""
     out = positions.copy()
-    inflate = problem.radius + problem.separation_margin
+    inflate = inflation(problem)
     for obs in problem.obstacles:
         offset = out - obs.center
         dist = np.linalg.norm(offset, axis=-1)

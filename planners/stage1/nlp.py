@@ -31,20 +31,14 @@ import casadi as ca
 import numpy as np
 
 from planners.cost import trajectory_cost
+from planners.geometry.margins import obstacle_clearances, separation_distance
 from planners.problem import Dynamics, Problem
 from planners.results import SolveRecord, Stage1Result, TrajectorySet
 from planners.solvers.bounds import trajectory_bounds
 from planners.solvers.layout import TrajectoryLayout
+from planners.solvers.parameters import ParameterBlocks, weight_values
 from planners.solvers.settings import IPOPT_ACCEPTED, IPOPT_NLP_OPTIONS, NLP_MAX_ITER
-from planners.solvers.symbolic import (
-    bezier_points,
-    dynamics_rows,
-    flatten_weights,
-    select,
-    trajectory_cost_expr,
-    weight_parameters,
-    weight_symbols_flat,
-)
+from planners.solvers.symbolic import bezier_points, dynamics_rows, select, trajectory_cost_expr
 
 
 @dataclass(frozen=True)
@@ -70,48 +64,16 @@ def _halfspace_rows(points: list[ca.SX], distance) -> list[ca.SX]:
     return [ca.dot(q, mid) - distance * norm for q in points]
 
 
-@dataclass(frozen=True, eq=False)
-class CentralSymbols:
-    """The symbols of the central problem shared by the NLP and the SCP solver.
-
-    ``params = [goal_i, vec Q~_i, vec Qf~_i, vec R~_i (each agent), vec centers, clearances,
-    pair_distance, cost_scale]`` (:func:`central_parameters` gives the numbers);
-    ``cost = sum_i J_i(z; theta~_i)`` (unscaled).
-    """
-
-    z: ca.SX
-    cost: ca.SX
-    params: ca.SX
-    centers: ca.SX  # (2, n_obstacles)
-    clearances: ca.SX  # rho_o + r + delta
-    pair_distance: ca.SX  # 2r + delta
-    cost_scale: ca.SX
-
-    @classmethod
-    def build(cls, layout: TrajectoryLayout, n_obstacles: int) -> CentralSymbols:
-        z = ca.SX.sym("z", layout.size)
-        s_idx, u_idx = layout.state_index, layout.control_index
-        weights, cost = [], 0
-        for i in range(layout.n_agents):
-            goal, Q, Qf, R = weight_parameters(f"a{i}")
-            weights.append(weight_symbols_flat(goal, Q, Qf, R))
-            cost += trajectory_cost_expr(z, s_idx[i], u_idx[i], goal, Q, Qf, R)
-        centers = ca.SX.sym("obstacle_centers", 2, n_obstacles)
-        clearances = ca.SX.sym("obstacle_clearances", n_obstacles)
-        pair_distance = ca.SX.sym("pair_distance")
-        cost_scale = ca.SX.sym("cost_scale")
-        params = ca.vertcat(*weights, ca.vec(centers), clearances, pair_distance, cost_scale)
-        return cls(z, cost, params, centers, clearances, pair_distance, cost_scale)
-
-
-def central_parameters(problem: Problem, weights, cost_scale: float) -> np.ndarray:
-    """The numbers of :attr:`CentralSymbols.params` for ``problem`` with reported ``weights``."""
-    flat = [flatten_weights(a.goal, *weights[i]) for i, a in enumerate(problem.agents)]
-    centers = np.array([o.center for o in problem.obstacles]).reshape(-1, 2).T
-    inflate = problem.radius + problem.separation_margin
-    clearances = np.array([o.radius + inflate for o in problem.obstacles])
-    pair = 2 * problem.radius + problem.separation_margin
-    return np.concatenate([*flat, centers.ravel(order="F"), clearances, [pair, cost_scale]])
+def central_values(problem: Problem, weights, cost_scale: float) -> dict[str, object]:
+    """The values of the NLP's parameter blocks for ``problem`` with reported ``weights``."""
+    values: dict[str, object] = {}
+    for i, agent in enumerate(problem.agents):
+        values.update(weight_values(f"a{i}_", agent.goal, weights[i]))
+    values["obstacle_centers"] = np.array([o.center for o in problem.obstacles]).reshape(-1, 2)
+    values["obstacle_clearances"] = obstacle_clearances(problem)
+    values["pair_distance"] = separation_distance(problem)
+    values["cost_scale"] = cost_scale
+    return values
 
 
 def total_cost(problem: Problem, weights, trajectories: TrajectorySet) -> float:
@@ -125,12 +87,11 @@ def total_cost(problem: Problem, weights, trajectories: TrajectorySet) -> float:
 
 
 def central_start(layout: TrajectoryLayout, problem: Problem, weights, guess: TrajectorySet):
-    """``(lbz, ubz, z0, params)``: the bounds, the guess clipped into them, and the parameters
-    with the cost scaled by ``1 / J(guess)`` (order one at the start)."""
+    """``(lbz, ubz, z0, cost_scale)``: the bounds, the guess clipped into them, and the cost scale
+    ``1 / J(guess)`` (the cost of order one at the start)."""
     lbz, ubz = trajectory_bounds(layout, problem.agents, problem.dynamics)
     z0 = np.clip(layout.pack(guess.states, guess.controls), lbz, ubz)
-    params = central_parameters(problem, weights, cost_scale=1.0 / max(total_cost(problem, weights, guess), 1.0))
-    return lbz, ubz, z0, params
+    return lbz, ubz, z0, 1.0 / max(total_cost(problem, weights, guess), 1.0)
 
 
 class CentralNLP:
@@ -140,10 +101,18 @@ class CentralNLP:
         self.shape = shape
         n, T = shape.n_agents, shape.horizon
         self.layout = TrajectoryLayout(n, T)
-        sym = CentralSymbols.build(self.layout, shape.n_obstacles)
-        z, cost, params, cost_scale = sym.z, sym.cost, sym.params, sym.cost_scale
-        centers, clearances, pair_distance = sym.centers, sym.clearances, sym.pair_distance
+        z = ca.SX.sym("z", self.layout.size)
         s_idx, u_idx = self.layout.state_index, self.layout.control_index
+        # the parameters (values: central_values): goals and weights, obstacles, distances, cost scale
+        self.parameters = blocks = ParameterBlocks()
+        cost = 0
+        for i in range(n):
+            goal, Q, Qf, R = blocks.weights(f"a{i}_")
+            cost += trajectory_cost_expr(z, s_idx[i], u_idx[i], goal, Q, Qf, R)
+        centers = blocks.points("obstacle_centers", 2, shape.n_obstacles)
+        clearances = blocks.vector("obstacle_clearances", shape.n_obstacles)
+        pair_distance = blocks.vector("pair_distance", 1)
+        cost_scale = blocks.vector("cost_scale", 1)
         dyn = Dynamics(dt=shape.dt)
 
         g, lbg = [], []
@@ -180,7 +149,9 @@ class CentralNLP:
         options = dict(IPOPT_NLP_OPTIONS)
         options["ipopt.max_iter"] = shape.max_iter
         options.update(ipopt_options or {})
-        self._solver = ca.nlpsol("central_nlp", "ipopt", {"x": z, "p": params, "f": cost_scale * cost, "g": g}, options)
+        self._solver = ca.nlpsol(
+            "central_nlp", "ipopt", {"x": z, "p": blocks.vector_symbol, "f": cost_scale * cost, "g": g}, options
+        )
 
     def solve(
         self,
@@ -189,7 +160,8 @@ class CentralNLP:
         guess: TrajectorySet,
     ) -> Stage1Result:
         """Solve for ``problem`` with reported ``weights[i] = (Q~, Qf~, R~)`` from ``guess``."""
-        lbz, ubz, z0, params = central_start(self.layout, problem, weights, guess)
+        lbz, ubz, z0, cost_scale = central_start(self.layout, problem, weights, guess)
+        params = self.parameters.pack(central_values(problem, weights, cost_scale))
         started = time.perf_counter()
         sol = self._solver(x0=z0, p=params, lbx=lbz, ubx=ubz, lbg=self._lbg, ubg=self._ubg)
         seconds = time.perf_counter() - started

@@ -23,6 +23,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from planners.geometry.bezier import separating_direction
+from planners.geometry.margins import obstacle_clearances, separation_distance
 from planners.problem import Problem
 from planners.solvers.layout import TrajectoryLayout
 
@@ -73,9 +74,8 @@ class SeparationRows:
 
     def required(self, problem: Problem) -> np.ndarray:
         """``d`` of every item: ``2r + delta`` (pair) or ``rho_o + r + delta`` (obstacle)."""
-        inflate = problem.radius + problem.separation_margin
-        clearances = np.array([o.radius + inflate for o in problem.obstacles] or [0.0])
-        return np.where(self.pair, 2 * problem.radius + problem.separation_margin, clearances[self.obstacle])
+        clearances = obstacle_clearances(problem) if problem.obstacles else np.zeros(1)
+        return np.where(self.pair, separation_distance(problem), clearances[self.obstacle])
 
     def relative(self, problem: Problem, z: np.ndarray) -> np.ndarray:
         """``(items, rows_per_item, 2)``: the relative control points ``Q^m`` of every item at ``z``."""

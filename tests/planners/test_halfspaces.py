@@ -20,7 +20,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import planners
-from planners.geometry.halfspaces import build_halfspaces, corridor_radius, corridor_rows, reconcile_mixing
+from planners.geometry.halfspaces import build_halfspaces, corridor_rows, reconcile_mixing
+from planners.geometry.margins import corridor_radius
 from planners.safety import pairwise_min_distance
 
 SETTINGS = settings(max_examples=60, deadline=None)
