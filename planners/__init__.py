@@ -5,16 +5,18 @@ Main entry point: :func:`run` (``planners.run(problem, multipliers, variant="P4"
 
 from planners.errors import ValidationError
 from planners.mechanism.run import run
-from planners.options import VARIANTS, MechanismOptions
+from planners.options import MechanismOptions
 from planners.outcome import SCHEMA, Outcome, check_outcome_identities
 from planners.problem import AgentSpec, Dynamics, Obstacle, Problem, as_report_multipliers
 from planners.safety import SafetyReport, check_safety
 from planners.serialization import problem_from_dict, problem_to_dict
 from planners.solvers.cache import SolverCache
 from planners.status import Status
+from planners.variants import VARIANT_SPECS, VARIANTS, VariantSpec
 
 __all__ = [
     "VARIANTS",
+    "VARIANT_SPECS",
     "SCHEMA",
     "AgentSpec",
     "Dynamics",
@@ -26,6 +28,7 @@ __all__ = [
     "SolverCache",
     "Status",
     "ValidationError",
+    "VariantSpec",
     "as_report_multipliers",
     "check_outcome_identities",
     "check_safety",

@@ -15,29 +15,32 @@ import numpy as np
 
 from planners.errors import ValidationError, finite_number
 from planners.solvers.settings import NLP_MAX_ITER, QP_MAX_ITER, QpBackend
-from planners.stage1.passing_orders import check_orders_setting
+from planners.variants import VARIANT_SPECS
 
-Variant = Literal["P1", "P2", "P3", "P4", "P5", "P6"]
 PivotMode = Literal["pipeline", "best"]
 LooGuess = Literal["cold", "allocation", "reference"]
 Stage1Solver = Literal["ipopt", "scp"]
 
-VARIANTS: tuple[str, ...] = get_args(Variant)
 PIVOT_MODES: tuple[str, ...] = get_args(PivotMode)
 LOO_GUESSES: tuple[str, ...] = get_args(LooGuess)
 QP_BACKENDS: tuple[str, ...] = get_args(QpBackend)
 STAGE1_SOLVERS: tuple[str, ...] = get_args(Stage1Solver)
-#: ``stage1_orders`` when left at None: P6 pays for its candidates once per scenario (the
-#: reference solves), so it searches 6 orders (every order at N = 3); P1-P5 would pay for every
-#: candidate at every run (5-7x the time on the Monte Carlo draws measured, README), so they keep
-#: the single documented start unless asked
-DEFAULT_STAGE1_ORDERS = {"P6": 6}
+
+
+def check_orders_setting(setting) -> None:
+    """Validate ``stage1_orders``: ``"guess"``, ``"all"`` or an integer ``K >= 1``
+    (:mod:`planners.stage1.passing_orders`)."""
+    if setting in ("guess", "all"):
+        return
+    if isinstance(setting, bool) or not isinstance(setting, int) or setting < 1:
+        raise ValidationError("stage1_orders", f'expected "guess", "all" or an integer >= 1, got {setting!r}')
 
 
 def check_variant(variant: Any, field: str = "variant") -> str:
-    """``variant`` if it is one of :data:`VARIANTS`; a :class:`ValidationError` naming ``field`` otherwise."""
-    if variant not in VARIANTS:
-        raise ValidationError(field, f"expected one of {VARIANTS}, got {variant!r}")
+    """``variant`` if it is a row of :data:`planners.variants.VARIANT_SPECS`; a :class:`ValidationError`
+    naming ``field`` otherwise."""
+    if not isinstance(variant, str) or variant not in VARIANT_SPECS:
+        raise ValidationError(field, f"expected one of {tuple(VARIANT_SPECS)}, got {variant!r}")
     return variant
 
 
@@ -99,7 +102,7 @@ class MechanismOptions:
             ``K`` (the landing order, then the ``K - 1`` orders nearest to it) or ``"all"``. The
             pipeline runs from each and the lowest reported social cost wins; leave-one-out runs
             use the induced orders. For P6 it is the set of reference candidates. ``None``
-            (default): ``6`` for P6, ``"guess"`` for P1-P5 (:data:`DEFAULT_STAGE1_ORDERS`).
+            (default): ``6`` for P6, ``"guess"`` for P1-P5 (:data:`planners.variants.VARIANT_SPECS`).
     """
 
     bounded_mixing: bool = True
@@ -148,10 +151,10 @@ class MechanismOptions:
 
     def for_variant(self, variant: str) -> MechanismOptions:
         """These options with ``stage1_orders`` resolved: ``None`` is the variant's default
-        (:data:`DEFAULT_STAGE1_ORDERS`)."""
+        (:attr:`planners.variants.VariantSpec.stage1_orders`)."""
         if self.stage1_orders is not None:
             return self
-        return replace(self, stage1_orders=DEFAULT_STAGE1_ORDERS.get(variant, "guess"))
+        return replace(self, stage1_orders=VARIANT_SPECS[variant].stage1_orders)
 
     @classmethod
     def from_mapping(cls, options: Mapping[str, Any] | None) -> MechanismOptions:

@@ -1,14 +1,10 @@
 """The allocation pipeline: Stage 1, corridor allocation, reconciliation, final re-solve.
 
 Each stage is a function from plain data to plain data; :func:`allocate` chains them for a
-variant. Variants differ only in how the split ``mu*`` is chosen:
-
-- ``P2``: no corridors; the allocation is the Stage-1 trajectory.
-- ``P3``: ``mu* = 1/2`` for every pair and step.
-- ``P1``/``P4``: Stage 2 (each agent's corridor QP with its mixing variables), then pairwise
-  reconciliation ``mu*_ij = (mu_ij + 1 - mu_ji) / 2``.
-- ``P5``: one joint QP over all agents and one ``mu_ij`` per pair.
-Every variant but P2 then re-solves each agent's QP with ``mu*`` fixed: the allocation ``y*``.
+variant. Variants differ only in how the split ``mu*`` is chosen (their ``split`` in
+:data:`planners.variants.VARIANT_SPECS`): none (P2 flies the Stage-1 trajectory), the even split
+(P3), Stage 2's reconciled claims (P1, P4) or the joint QP (P5). Every variant with corridors then
+re-solves each agent's QP with ``mu*`` fixed: the allocation ``y*``.
 :func:`allocate` runs the pipeline from each candidate passing order and keeps the best.
 
 Over 350 lines: the stages, the checks they share with P6 (:mod:`planners.mechanism.strategyproof`) and the
@@ -39,15 +35,7 @@ from planners.stage1.initial_guess import initial_guess
 from planners.stage1.passing_orders import Order, candidate_orders
 from planners.stage1.solve import solve_stage1
 from planners.status import Status
-
-#: central calls per pipeline run, counted as the paper does (N = agents in that run)
-CALLS_PER_PIPELINE = {
-    "P1": lambda n: n + 2,
-    "P2": lambda n: 1,
-    "P3": lambda n: 2,
-    "P4": lambda n: n + 2,
-    "P5": lambda n: 3,
-}
+from planners.variants import VARIANT_SPECS
 
 
 # -- stages --------------------------------------------------------------------------------------
@@ -287,8 +275,8 @@ def allocate_from(
 ) -> Allocation:
     """The pipeline of ``variant`` once, Stage 1 from ``start`` (the documented guess if None);
     ``order`` is recorded as the allocation's ``stage1_order``."""
-    n = problem.n_agents
-    calls = CALLS_PER_PIPELINE[variant](n)
+    n, spec = problem.n_agents, VARIANT_SPECS[variant]
+    calls = spec.calls(n)
     timings: dict[str, float] = {}
     records: list[SolveRecord] = []
 
@@ -310,7 +298,7 @@ def allocate_from(
         )
     if msg := nominal_gap_failure(problem, nominal):
         return result(Status.STAGE1_FAILED, msg, nominal=nominal)
-    if variant == "P2":
+    if not spec.corridors:
         costs = costs_of(problem, weights, nominal)
         return result(Status.OK, trajectories=nominal, reported_cost=costs, nominal=nominal)
 
@@ -319,16 +307,16 @@ def allocate_from(
     if options.inter_sample_safety and (msg := inter_sample_failure(problem, halfspaces, nominal)):
         return result(Status.STAGE1_FAILED, msg, nominal=nominal)
     started = time.perf_counter()
-    if variant == "P3":
+    if spec.split == "even":
         mixing = even_mixing(halfspaces)
-    elif variant == "P5":
+    elif spec.split == "joint":
         joint = solve_joint_qp(problem, weights, halfspaces, nominal, options, cache)
         records.append(joint.record)
         if not joint.record.success:
             msg = f"joint corridor QP failed ({joint.record.return_status})"
             return result(Status.CORRIDOR_FAILED, msg, nominal=nominal, halfspaces=halfspaces)
         mixing = joint.mixing
-    else:  # P1, P4
+    else:  # "claims"
         claimed, stage2_records = claim_mixing(problem, weights, halfspaces, nominal, options, cache)
         records.extend(stage2_records)
         failures = [r for r in stage2_records if not r.success]

@@ -17,6 +17,7 @@ from planners.results import Allocation, TrajectorySet
 from planners.safety import SafetyReport, check_safety
 from planners.solvers.cache import SolverCache, default_cache
 from planners.status import Status
+from planners.variants import VARIANT_SPECS
 
 
 def run(
@@ -59,7 +60,8 @@ def run(
     true_weights = [(a.Q, a.Qf, a.R) for a in problem.agents]
     reported = [reported_weights(a, lam[i]) for i, a in enumerate(problem.agents)]
     loo_futures = submit_leave_one_out(problem, reported, variant, opts)  # None unless workers > 1
-    if variant == "P6":  # the allocation over the scenario's reference range (planners.mechanism.strategyproof)
+    spec = VARIANT_SPECS[variant]
+    if spec.in_range:  # the allocation over the scenario's reference range (planners.mechanism.strategyproof)
         allocation = allocate_in_range(problem, reported, reference_range(problem, opts, cache), opts, cache)
     else:
         allocation = allocate(problem, reported, variant, opts, cache)
@@ -70,7 +72,7 @@ def run(
             future.cancel()  # no transfers without an allocation (a running one finishes unused)
         return _failed_outcome(problem, variant, lam, allocation, timings, started, opts)
 
-    if variant == "P1":
+    if not spec.transfers:
         pivot, transfer, source = np.full(n, np.nan), np.zeros(n), ()
         calls, status, messages, records = allocation.central_calls, Status.OK, [], ()
     else:
@@ -85,7 +87,7 @@ def run(
         timings["pivot_s"] = tr.seconds
 
     exec_started = time.perf_counter()
-    if variant == "P2":  # no corridor: agents fly the Stage-1 reference
+    if not spec.corridors:  # no corridor: agents fly the Stage-1 reference
         executed, exec_records = allocation.trajectories, []
     else:
         executed, _, exec_records = solve_in_corridors(

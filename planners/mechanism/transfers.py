@@ -26,6 +26,7 @@ from planners.solvers.cache import SolverCache, default_cache
 from planners.stage1.passing_orders import candidate_orders, induced_orders, retry_orders
 from planners.stage1.reference_starts import reference_start
 from planners.status import Status
+from planners.variants import VARIANT_SPECS
 
 #: where agent i's pivot cost came from
 PIVOT_SOURCES = ("pipeline", "allocation", "fallback")
@@ -53,7 +54,7 @@ def leave_one_out(
     loo_weights = [w for j, w in enumerate(weights) if j != agent]
     cache = cache if cache is not None else default_cache()
     reduced = problem.without(agent)
-    if variant == "P6":
+    if VARIANT_SPECS[variant].in_range:
         reduced_range = reference_range(problem, options, cache).without(agent)
         return allocate_in_range(reduced, loo_weights, reduced_range, options, cache, resolve=False)
     if options.loo_guess == "allocation":
@@ -102,10 +103,13 @@ def submit_leave_one_out(problem: Problem, weights: Weights, variant: str, optio
     With cold or reference leave-one-out starts they do not depend on the allocation, so the full pipeline
     (in this process) and the ``N`` leave-one-out pipelines (in ``workers`` processes) overlap.
     Returns the futures, or None when they must run after the allocation (``workers == 1``,
-    ``loo_guess == "allocation"``, a single agent, P1, which has no transfers, or P6, whose pivots
-    are a few QPs on the range this process holds).
+    ``loo_guess == "allocation"``, a single agent, a variant without transfers (P1), or a range
+    variant (P6), whose pivots are a few QPs on the range this process holds).
     """
-    if options.workers <= 1 or options.loo_guess == "allocation" or problem.n_agents < 2 or variant in ("P1", "P6"):
+    spec = VARIANT_SPECS[variant]
+    if options.workers <= 1 or options.loo_guess == "allocation" or problem.n_agents < 2:
+        return None
+    if not spec.transfers or spec.in_range:
         return None
     pool = worker_pool(options.workers)
     # each worker process uses its own process-wide solver cache; results are identical
@@ -116,7 +120,7 @@ def _leave_one_out_runs(problem, weights, allocation, variant, options, cache, f
     n = problem.n_agents
     if futures is not None:
         return [f.result() for f in futures]
-    if options.workers <= 1 or variant == "P6":
+    if options.workers <= 1 or VARIANT_SPECS[variant].in_range:
         return [leave_one_out(problem, weights, i, variant, options, cache, allocation) for i in range(n)]
     pool = worker_pool(options.workers)
     futures = [pool.submit(leave_one_out, problem, weights, i, variant, options, None, allocation) for i in range(n)]

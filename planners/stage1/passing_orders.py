@@ -28,6 +28,7 @@ from itertools import islice
 import numpy as np
 
 from planners.errors import ValidationError
+from planners.options import check_orders_setting
 from planners.problem import Problem
 from planners.stage1.initial_guess import bottleneck_point, landing_order
 
@@ -79,14 +80,6 @@ def nearest_orders(problem: Problem, count: int | None = None) -> tuple[Order, .
     """The first ``count`` candidates (every order when ``None``): landing order, then nearest."""
     total = math.factorial(problem.n_agents) if count is None else min(count, math.factorial(problem.n_agents))
     return tuple(islice(orders_by_distance(problem), total))
-
-
-def check_orders_setting(setting) -> None:
-    """Validate ``stage1_orders``: ``"guess"``, ``"all"`` or an integer ``K >= 1``."""
-    if setting in ("guess", "all"):
-        return
-    if isinstance(setting, bool) or not isinstance(setting, int) or setting < 1:
-        raise ValidationError("stage1_orders", f'expected "guess", "all" or an integer >= 1, got {setting!r}')
 
 
 def candidate_orders(problem: Problem, setting) -> tuple[Order | None, ...]:

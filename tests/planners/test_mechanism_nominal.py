@@ -12,7 +12,7 @@ import pytest
 
 import planners
 from planners import scenarios
-from planners.mechanism.allocation import CALLS_PER_PIPELINE
+from planners.variants import VARIANT_SPECS
 
 #: central calls on the nominal N = 3 case, counted as the paper does
 EXPECTED_CALLS = {"P1": 5, "P2": 4, "P3": 8, "P4": 17, "P5": 12, "P6": 13}  # P6: K (N + 1) + 1, K = 3 orders reached
@@ -72,7 +72,7 @@ def test_central_calls(nominal_run, variant):
         K = outcome.allocation.candidates
         assert outcome.central_calls == K * (n + 1) + 1 == EXPECTED_CALLS[variant]
         return
-    per_run = CALLS_PER_PIPELINE[variant]
+    per_run = VARIANT_SPECS[variant].calls
     loo = 0 if variant == "P1" else n * per_run(n - 1)
     assert outcome.central_calls == per_run(n) + loo == EXPECTED_CALLS[variant]
     if variant == "P4":
@@ -125,7 +125,7 @@ def test_p1_is_p4_without_transfers(nominal_run):
     p1, p4 = nominal_run("P1"), nominal_run("P4")
     np.testing.assert_array_equal(p1.states, p4.states)
     np.testing.assert_array_equal(p1.reported_cost, p4.reported_cost)
-    assert p1.central_calls == p4.central_calls - 3 * CALLS_PER_PIPELINE["P4"](2)
+    assert p1.central_calls == p4.central_calls - 3 * VARIANT_SPECS["P4"].calls(2)
 
 
 def test_p5_social_cost_not_above_p4(nominal_run):

@@ -14,8 +14,8 @@ import pytest
 from conftest import far_lanes_problem, lq_optimum, swap_problem
 
 import planners
-from planners.mechanism.allocation import CALLS_PER_PIPELINE
 from planners.mechanism.transfers import PIVOT_SOURCES
+from planners.variants import VARIANT_SPECS
 
 WITH_TRANSFERS = ("P2", "P3", "P4", "P5")
 
@@ -119,7 +119,7 @@ def test_compact_transfer_identity_and_calls(compact_run, variant):
     scale = float(np.abs(outcome.reported_cost).sum())
     np.testing.assert_allclose(clarke_identity_residual(outcome), 0.0, atol=1e-12 * scale)
     n = outcome.n_agents
-    per_run = CALLS_PER_PIPELINE[variant]
+    per_run = VARIANT_SPECS[variant].calls
     assert outcome.central_calls == per_run(n) + n * per_run(n - 1)
 
 
