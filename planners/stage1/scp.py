@@ -12,8 +12,7 @@ inner convex approximation of the feasible set (the convex-concave procedure). E
 
 therefore returns a trajectory that satisfies the *original* constraints, the cost decreases
 monotonically from the first feasible iterate, and the fixed points are KKT points of the
-Stage-1 NLP (Lipp and Boyd 2016; Morgan, Chung and Hadaegh 2014 use it for swarms). Same
-interface as :class:`planners.stage1.nlp.CentralNLP`.
+Stage-1 NLP (Lipp and Boyd 2016; Morgan, Chung and Hadaegh 2014 use it for swarms).
 
 With ``shape.inter_sample`` the sampled rows are replaced by inter-sample rows (see
 :mod:`planners.stage1.nlp`): each interval's relative Bezier control points must lie beyond
@@ -35,8 +34,8 @@ slide along the current normal). Any unit direction gives an inner approximation
 phase a trial QP uses the directions at an extrapolated point and is kept only if it lowers the
 cost (:class:`planners.solvers.settings.SCPSettings`).
 
-The matrices are built numerically (:mod:`planners.stage1.matrices`) and the QPs are solved through
-PIQP's own API (:mod:`planners.solvers.piqp_sparse`), which keeps its setup while the row set is unchanged.
+The matrices are numeric (:mod:`planners.stage1.matrices`), the QPs solved by PIQP's own API
+(:mod:`planners.solvers.piqp_sparse`). One solve's data is a :class:`_Run`, its iterate a :class:`_State`.
 """
 
 from __future__ import annotations
@@ -161,115 +160,191 @@ class CentralSCP:
         limit) the *last feasible iterate* is returned (every separation row within
         ``feasibility_tol``), or the guess when none was, and the status says which, so that a
         fallback started from it stays in the same basin."""
-        settings, layout = self.settings, self.layout
         for solver in (self._coarse_qp, self._fine_qp, self._elastic_qp, self._trial_qp):
             solver.reset()  # a solve never depends on the solves before it (a shared SolverCache)
+        run = _Run.build(self, problem, weights, guess)
+        state = _State(run.z0, self._coarse_qp, self.settings.extrapolation, self.settings.elastic_penalty)
+        started = time.perf_counter()
+        status, success, iteration = "max_iterations", False, 0
+        for iteration in range(1, self.settings.max_iterations + 1):
+            directions, margins = self._margins(problem, state.z, run.required)
+            if margins.min(initial=np.inf) >= -self.settings.feasibility_tol:
+                state.feasible, state.feasible_iteration = state.z, iteration - 1
+            active = margins <= self.settings.screen_margin
+            if self._extrapolated(run, state, iteration):
+                continue
+            step, retried = self._plain_step(run, state, directions, active)
+            if step.failure:
+                if failure := self._elastic_or_give_up(run, state, step, directions, active, iteration):
+                    status = failure
+                    break
+                continue
+            if self._accepted_and_converged(run, state, step, directions, active, retried, iteration):
+                status, success = "converged", True
+                break
+        return self._result(run, state, status, success, iteration, time.perf_counter() - started)
+
+    def _extrapolated(self, run: _Run, state: _State, iteration: int) -> bool:
+        """The fine phase's trial step with the directions of ``z + beta (z - z_prev)``: taken (True)
+        when its cost is below ``J(z)``, then ``beta`` doubles; else ``beta`` resets."""
+        settings = self.settings
+        if not (settings.extrapolation and state.previous is not None and state.feasible is state.z):
+            return False
+        if state.qp is not self._fine_qp:
+            return False
+        # an inner approximation for any unit directions: take them from z + beta (z - z_prev)
+        ahead = self.rows.directions(self.rows.relative(run.problem, state.z + state.beta * (state.z - state.previous)))
+        margins = self.rows.margins(self.rows.relative(run.problem, state.z), ahead, run.required)
+        trial = self._step(
+            run.problem, run.data, ahead, run.required, margins <= settings.screen_margin, self._trial_qp, None
+        )
+        trial_value = run.objective(trial.z) if not trial.failure else np.inf
+        if trial_value < state.value:
+            _log.debug("iteration %d: extrapolated step (beta %g) taken, J %.12f", iteration, state.beta, trial_value)
+            state.previous, state.z, state.value = state.z, trial.z, trial_value
+            state.beta = min(2 * state.beta, settings.extrapolation_max)
+            return True
+        _log.debug(
+            "iteration %d: extrapolated step (beta %g) dropped, J %.12f %s",
+            iteration,
+            state.beta,
+            trial_value,
+            trial.failure,
+        )
+        state.beta = settings.extrapolation
+        return False
+
+    def _plain_step(self, run: _Run, state: _State, directions, active) -> tuple[_Step, bool]:
+        """The QP of the current phase at the iterate; a fine QP that stalls is taken coarse
+        (``True``: retried)."""
+        step = self._step(run.problem, run.data, directions, run.required, active, state.qp, None)
+        if not (step.failure and state.qp is self._fine_qp):
+            return step, False
+        retry = self._step(run.problem, run.data, directions, run.required, active, self._coarse_qp, None)
+        failure = f"{step.failure}; coarse retry {retry.failure}" if retry.failure else ""
+        state.coarse_retries += 1
+        return _Step(retry.z, retry.slack, failure, step.solves + retry.solves, retry.items, retry.duals), True
+
+    def _elastic_or_give_up(self, run: _Run, state: _State, step: _Step, directions, active, iteration: int):
+        """After a failed QP: at a feasible iterate give up (the status), else take the elastic
+        step (""), or give up if that fails too."""
+        if state.feasible is state.z:  # a feasible iterate: give up
+            return f"qp_failed ({step.failure}) at iteration {iteration}"
+        elastic = self._step(run.problem, run.data, directions, run.required, active, self._elastic_qp, state.penalty)
+        if elastic.failure:
+            return f"qp_failed ({step.failure}; elastic {elastic.failure}) at iteration {iteration}"
+        state.elastic_steps += 1
+        if elastic.slack > self.settings.feasibility_tol:
+            state.penalty *= self.settings.elastic_growth
+        state.z, state.value = elastic.z, run.objective(elastic.z)
+        state.anchor, state.anchor_value = state.z, state.value
+        return ""
+
+    def _accepted_and_converged(
+        self, run: _Run, state: _State, step: _Step, directions, active, retried: bool, iteration: int
+    ) -> bool:
+        """Take a solved plain step; switch to the fine phase when the coarse one settles; whether the
+        stopping rule (:class:`SCPSettings`) holds."""
+        settings = self.settings
+        # progress since the last plain step (extrapolated steps in between count with it)
+        new_value = run.objective(step.z)
+        change = abs(state.anchor_value - new_value) / max(1.0, abs(new_value))
+        moved = float(np.max(np.abs(step.z[run.positions] - state.anchor[run.positions])))
+        state.previous, state.z, state.value = state.z, step.z, new_value
+        state.anchor, state.anchor_value = state.z, state.value
+        # the KKT test is for plain fine steps (a step retried coarse cannot converge anyway)
+        fine = state.qp is self._fine_qp and not retried and step.items is not None
+        kkt = self._stationarity(run.problem, run.data, step, directions, run.required) if fine else np.inf
+        _log.debug(
+            "iteration %d: %s step J %.12f change %.1e moved %.1e, %d QPs, %d of %d rows, kkt %.1e",
+            *(iteration, "coarse" if state.qp is self._coarse_qp else "fine", new_value, change, moved),
+            *(step.solves, active.sum(), active.size, kkt),
+        )
+        if state.qp is self._coarse_qp:
+            if change <= settings.switch_rtol:
+                state.qp = self._fine_qp
+            return False
+        return change <= settings.rtol and (moved <= settings.step_tol or kkt <= settings.kkt_tol) and not retried
+
+    def _result(
+        self, run: _Run, state: _State, status: str, success: bool, iterations: int, seconds: float
+    ) -> Stage1Result:
+        """The converged iterate, or the last feasible one (the guess when none was) with the status."""
+        notes = [f"{state.elastic_steps} elastic QPs"] * bool(state.elastic_steps)
+        notes += [f"{state.coarse_retries} fine QPs retried coarse"] * bool(state.coarse_retries)
+        z = state.z
+        if success:
+            status += f" ({', '.join(notes)})" if notes else ""
+        else:
+            status += f"; {', '.join(notes)}" if notes else ""
+            feasible, feasible_iteration = state.feasible, state.feasible_iteration
+            if (
+                feasible is not z
+                and self._margins(run.problem, z, run.required)[1].min() >= -self.settings.feasibility_tol
+            ):
+                feasible, feasible_iteration = z, iterations  # the last QP's output (not checked in the loop)
+            if feasible is None:
+                z, status = run.z0, f"{status}; returned the guess (no feasible iterate)"
+            else:
+                z, status = feasible, f"{status}; returned last feasible iterate {feasible_iteration}"
+        states, controls = self.layout.split(z)
+        true_objective = total_cost(run.problem, run.weights, TrajectorySet(states, controls))
+        record = SolveRecord("stage1", success, status, iterations, seconds)
+        return Stage1Result(TrajectorySet(states, controls), float(true_objective), record)
+
+
+@dataclass(frozen=True, eq=False)
+class _Run:
+    """The numbers one solve works with: the QP data of ``scale * J`` (``P``, ``q``), the dynamics
+    ``D z = b``, the bounds, the margins ``d`` of every item and the clipped guess ``z0``."""
+
+    problem: Problem
+    weights: list
+    data: dict
+    required: np.ndarray
+    scale: float
+    z0: np.ndarray
+    layout: TrajectoryLayout
+    positions: np.ndarray  # the indices of every position in z
+
+    @classmethod
+    def build(cls, scp: CentralSCP, problem: Problem, weights, guess: TrajectorySet) -> _Run:
+        layout = scp.layout
         lbz, ubz = trajectory_bounds(layout, problem.agents, problem.dynamics)
         z0 = np.clip(layout.pack(guess.states, guess.controls), lbz, ubz)
         scale = 1.0 / max(total_cost(problem, weights, guess), 1.0)  # the cost of order one at the start
         P, q = cost_matrices(layout, problem, weights, scale)
         D = dynamics_matrix(layout, problem.dynamics)
         data = {"P": P, "q": q, "D": D, "b": np.zeros(D.shape[0]), "lbz": lbz, "ubz": ubz}
-        required = self.rows.required(problem)
-
-        def objective(z: np.ndarray) -> float:
-            return scale * total_cost(problem, weights, TrajectorySet(*layout.split(z)))
-
-        started = time.perf_counter()
-        z, value = z0, np.inf
-        anchor, anchor_value = z, value  # the iterate after the last plain step
-        feasible, feasible_iteration = None, -1  # the last iterate found feasible, and its iteration
-        status, success, iterations = "max_iterations", False, 0
-        qp = self._coarse_qp
-        previous, beta = None, settings.extrapolation
         positions = layout.state_index[..., :2].ravel()
-        penalty, coarse_steps, elastic_steps = settings.elastic_penalty, 0, 0
-        for iterations in range(1, settings.max_iterations + 1):
-            directions, margins = self._margins(problem, z, required)
-            if margins.min(initial=np.inf) >= -settings.feasibility_tol:
-                feasible, feasible_iteration = z, iterations - 1
-            active = margins <= settings.screen_margin
-            if settings.extrapolation and previous is not None and feasible is z and qp is self._fine_qp:
-                # an inner approximation for any unit directions: take them from z + beta (z - z_prev)
-                ahead = self.rows.directions(self.rows.relative(problem, z + beta * (z - previous)))
-                ahead_active = (
-                    self.rows.margins(self.rows.relative(problem, z), ahead, required) <= settings.screen_margin
-                )
-                trial = self._step(problem, data, ahead, required, ahead_active, self._trial_qp, None)
-                trial_value = objective(trial.z) if not trial.failure else np.inf
-                if trial_value < value:
-                    _log.debug(
-                        "iteration %d: extrapolated step (beta %g) taken, J %.12f", iterations, beta, trial_value
-                    )
-                    previous, z, value = z, trial.z, trial_value
-                    beta = min(2 * beta, settings.extrapolation_max)
-                    continue
-                _log.debug(
-                    "iteration %d: extrapolated step (beta %g) dropped, J %.12f %s",
-                    iterations,
-                    beta,
-                    trial_value,
-                    trial.failure,
-                )
-                beta = settings.extrapolation
-            step, retried = self._step(problem, data, directions, required, active, qp, None), False
-            if step.failure and qp is self._fine_qp:  # a fine QP that stalls: take this step coarse
-                retry = self._step(problem, data, directions, required, active, self._coarse_qp, None)
-                failure = f"{step.failure}; coarse retry {retry.failure}" if retry.failure else ""
-                step, coarse_steps, retried = (
-                    _Step(retry.z, retry.slack, failure, step.solves + retry.solves, retry.items, retry.duals),
-                    coarse_steps + 1,
-                    True,
-                )
-            if step.failure:
-                if feasible is z:  # a feasible iterate: give up
-                    status = f"qp_failed ({step.failure}) at iteration {iterations}"
-                    break
-                elastic = self._step(problem, data, directions, required, active, self._elastic_qp, penalty)
-                if elastic.failure:
-                    status = f"qp_failed ({step.failure}; elastic {elastic.failure}) at iteration {iterations}"
-                    break
-                elastic_steps += 1
-                if elastic.slack > settings.feasibility_tol:
-                    penalty *= settings.elastic_growth
-                z, value = elastic.z, objective(elastic.z)
-                anchor, anchor_value = z, value
-                continue
-            # progress since the last plain step (extrapolated steps in between count with it)
-            new_value = objective(step.z)
-            change = abs(anchor_value - new_value) / max(1.0, abs(new_value))
-            moved = float(np.max(np.abs(step.z[positions] - anchor[positions])))
-            previous, z, value = z, step.z, new_value
-            anchor, anchor_value = z, value
-            # the KKT test is for plain fine steps (a step retried coarse cannot converge anyway)
-            fine = qp is self._fine_qp and not retried and step.items is not None
-            kkt = self._stationarity(problem, data, step, directions, required) if fine else np.inf
-            _log.debug(
-                "iteration %d: %s step J %.12f change %.1e moved %.1e, %d QPs, %d of %d rows, kkt %.1e",
-                *(iterations, "coarse" if qp is self._coarse_qp else "fine", new_value, change, moved),
-                *(step.solves, active.sum(), active.size, kkt),
-            )
-            if qp is self._coarse_qp:
-                if change <= settings.switch_rtol:
-                    qp = self._fine_qp
-                continue
-            if change <= settings.rtol and (moved <= settings.step_tol or kkt <= settings.kkt_tol) and not retried:
-                status, success = "converged", True
-                break
-        notes = [f"{elastic_steps} elastic QPs"] * bool(elastic_steps)
-        notes += [f"{coarse_steps} fine QPs retried coarse"] * bool(coarse_steps)
-        if success:
-            status += f" ({', '.join(notes)})" if notes else ""
-        else:
-            status += f"; {', '.join(notes)}" if notes else ""
-            if feasible is not z and self._margins(problem, z, required)[1].min() >= -settings.feasibility_tol:
-                feasible, feasible_iteration = z, iterations  # the last QP's output (not checked in the loop)
-            if feasible is None:
-                z, status = z0, f"{status}; returned the guess (no feasible iterate)"
-            else:
-                z, status = feasible, f"{status}; returned last feasible iterate {feasible_iteration}"
-        seconds = time.perf_counter() - started
-        states, controls = layout.split(z)
-        true_objective = total_cost(problem, weights, TrajectorySet(states, controls))
-        record = SolveRecord("stage1", success, status, iterations, seconds)
-        return Stage1Result(TrajectorySet(states, controls), float(true_objective), record)
+        return cls(problem, weights, data, scp.rows.required(problem), scale, z0, layout, positions)
+
+    def objective(self, z: np.ndarray) -> float:
+        """``scale * sum_i J_i(z)``."""
+        return self.scale * total_cost(self.problem, self.weights, TrajectorySet(*self.layout.split(z)))
+
+
+@dataclass(eq=False)
+class _State:
+    """What changes from one SCP iteration to the next.
+
+    ``z, value``: the iterate and its scaled cost; ``anchor``: the iterate after the last plain step
+    (the stopping rule measures progress from it); ``previous``: the iterate before (the
+    extrapolation's direction) and ``beta`` its factor; ``qp``: the phase's QP (coarse, then fine);
+    ``penalty``: the elastic QPs' price of slack; ``feasible``: the last iterate found feasible and
+    its iteration; the counts of fine QPs retried coarse and of elastic steps."""
+
+    z: np.ndarray
+    qp: PiqpQP
+    beta: float
+    penalty: float
+    value: float = np.inf
+    anchor_value: float = np.inf
+    previous: np.ndarray | None = None
+    feasible: np.ndarray | None = None
+    feasible_iteration: int = -1
+    coarse_retries: int = 0
+    elastic_steps: int = 0
+
+    def __post_init__(self) -> None:
+        self.anchor = self.z
