@@ -27,7 +27,7 @@ GRID = (1.0, 100.0, 0.3, 3.0, 10.0, 0.1, 30.0, 0.5)
 
 def step_times(problem: planners.Problem, variant: str, repeats: int, **options) -> tuple[float, list[float]]:
     """Seconds of the first run and of ``repeats`` later runs (fresh solver cache)."""
-    cache = planners.SolverCache()
+    cache = planners.MechanismCache()
     n = problem.n_agents
     times = []
     for k in range(repeats + 1):

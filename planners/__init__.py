@@ -3,6 +3,7 @@
 Main entry point: :func:`run` (``planners.run(problem, multipliers, variant="P4")``).
 """
 
+from planners.cache import MechanismCache, SolverCache
 from planners.errors import ValidationError
 from planners.mechanism.run import run
 from planners.options import MechanismOptions
@@ -10,7 +11,6 @@ from planners.outcome import SCHEMA, Outcome, check_outcome_identities
 from planners.problem import AgentSpec, Dynamics, Obstacle, Problem, as_report_multipliers
 from planners.safety import SafetyReport, check_safety
 from planners.serialization import problem_from_dict, problem_to_dict
-from planners.solvers.cache import SolverCache
 from planners.status import Status
 from planners.variants import VARIANT_SPECS, VARIANTS, VariantSpec
 
@@ -25,6 +25,7 @@ __all__ = [
     "Outcome",
     "Problem",
     "SafetyReport",
+    "MechanismCache",
     "SolverCache",
     "Status",
     "ValidationError",

@@ -77,7 +77,7 @@ class MechanismOptions:
         workers: processes for the leave-one-out pipelines (1: in this process). Each worker
             builds its own solvers once and keeps them; the numbers are identical. The workers are
             spawned (a script that asks for them needs the usual ``if __name__ == "__main__":``
-            guard) and shut down at exit or by :func:`planners.mechanism.transfers.shutdown_pools`.
+            guard) and shut down at exit or by :func:`planners.mechanism.pools.shutdown_pools`.
         inter_sample_safety: enforce safety *between* the samples too (default ``True``;
             docs/reliability.md). Stage 1 keeps the nominal continuous-time curves ``2r + delta``
             apart (and ``r + delta`` from the obstacles) with one separating direction per

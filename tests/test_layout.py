@@ -1,6 +1,8 @@
-"""The package layout (DESIGN section 2): imports flow one way, ``planners <- aam_vcg_env <- agents <-
-examples``; importing the planner or its scenarios loads no gym, plotting or terminal library; no
-module is over 350 lines without a reason in its opening docstring.
+"""The package layout: imports flow one way, ``planners <- aam_vcg_env <- agents <- examples``; inside
+``planners/`` each room (geometry, solvers, stage1, corridors, mechanism, baselines, scenarios, the
+independent safety check) imports only the rooms below it; every solver setting is written once, in
+``planners/solvers/settings.py``; importing the planner or its scenarios loads no gym, plotting or
+terminal library; no module is over 350 lines without a reason in its opening docstring.
 """
 
 from __future__ import annotations
@@ -156,3 +158,75 @@ def test_the_solver_rooms_take_every_settings_value_from_the_settings_module():
                 if v in values and (name, v) not in COINCIDENCES
             ]
     assert not found
+
+
+# -- the rooms inside planners/ --------------------------------------------------------------------
+#: the data every stage shares (top-level modules of planners/, and the solver settings)
+CORE = (
+    "planners.errors",
+    "planners.status",
+    "planners.variants",
+    "planners.problem",
+    "planners.options",
+    "planners.results",
+    "planners.cost",
+    "planners.cache",
+    "planners.serialization",
+    "planners.solvers.settings",
+)
+#: what each room of planners/ may import from planners (module prefixes); the mechanism/ room and
+#: the package's __init__ may import anything
+ROOM_IMPORTS = {
+    "planners/geometry": ("planners.problem", "planners.errors", "planners.geometry"),
+    # the independent check: geometry only, so it shares no code with a solver
+    "planners/safety.py": ("planners.problem", "planners.geometry"),
+    "planners/solvers": ("planners.problem", "planners.errors", "planners.results", "planners.solvers"),
+    "planners/stage1": (*CORE, "planners.geometry", "planners.solvers", "planners.stage1"),
+    "planners/corridors": (*CORE, "planners.geometry", "planners.solvers", "planners.corridors"),
+    "planners/baselines": (*CORE, "planners.geometry", "planners.solvers"),
+    "planners/scenarios": ("planners.errors", "planners.problem", "planners.serialization", "planners.scenarios"),
+    "planners/outcome.py": (*CORE, "planners.safety"),
+    **{module.replace(".", "/") + ".py": CORE for module in CORE if module.count(".") == 1},
+}
+
+
+def planner_imports(path: Path) -> set[str]:
+    """The ``planners...`` modules ``path`` imports at run time (not those under ``if TYPE_CHECKING:``)."""
+    tree = ast.parse(path.read_text())
+    typing_only = {
+        id(node)
+        for block in ast.walk(tree)
+        if isinstance(block, ast.If) and getattr(block.test, "id", None) == "TYPE_CHECKING"
+        for node in ast.walk(block)
+    }
+    found = set()
+    for node in ast.walk(tree):
+        if id(node) in typing_only:
+            continue
+        if isinstance(node, ast.ImportFrom) and node.level == 0 and (node.module or "").startswith("planners"):
+            found.add(node.module)
+        elif isinstance(node, ast.Import):
+            found.update(alias.name for alias in node.names if alias.name.startswith("planners"))
+    return found
+
+
+def test_every_planner_module_is_in_a_room():
+    free = {"planners/__init__.py", "planners/mechanism"}
+    rooms = set(ROOM_IMPORTS) | free
+    homeless = [
+        str(path.relative_to(ROOT))
+        for path in modules("planners")
+        if not any(str(path.relative_to(ROOT)).startswith(room) for room in rooms)
+    ]
+    assert not homeless
+
+
+@pytest.mark.parametrize("room", sorted(ROOM_IMPORTS))
+def test_each_room_imports_only_what_it_may(room):
+    paths = [ROOT / room] if room.endswith(".py") else modules(room)
+    assert paths
+    wrong = {
+        str(path.relative_to(ROOT)): sorted(m for m in planner_imports(path) if not m.startswith(ROOM_IMPORTS[room]))
+        for path in paths
+    }
+    assert not {k: v for k, v in wrong.items() if v}

@@ -129,7 +129,7 @@ def bench_agents(
     """Time ``variant``'s mechanism for ``n_agents`` (see the module docstring)."""
     options = dict(options or {})
     problem, lam = bench_problem(n_agents), bench_multipliers(n_agents)
-    cache = planners.SolverCache()
+    cache = planners.MechanismCache()
     first = planners.run(problem, lam, variant, cache=cache, **options)  # builds every solver (and P6's range)
     # repeats = 0: the first run is the timed one (builds included)
     outcomes = [planners.run(problem, lam, variant, cache=cache, **options) for _ in range(repeats)] or [first]

@@ -19,8 +19,9 @@ from dataclasses import replace
 
 import numpy as np
 
-from planners.corridors.corridor_qp import CorridorData, CorridorShape
-from planners.corridors.joint_qp import JointShape
+from planners.cache import MechanismCache
+from planners.corridors.corridor_qp import CorridorData, CorridorQP, CorridorShape
+from planners.corridors.joint_qp import JointCorridorQP, JointShape
 from planners.cost import trajectory_cost
 from planners.geometry.halfspaces import Halfspaces, build_halfspaces, nominal_margins, reconcile_mixing
 from planners.geometry.margins import corridor_gap
@@ -28,7 +29,6 @@ from planners.options import MechanismOptions
 from planners.problem import Problem, Weights
 from planners.results import AgentPlan, Allocation, SolveRecord, TrajectorySet
 from planners.safety import pairwise_min_distance
-from planners.solvers.cache import SolverCache
 from planners.solvers.retries import with_fallbacks
 from planners.solvers.settings import CORRIDOR_QP_CHAIN, JOINT_QP_CHAIN
 from planners.stage1.initial_guess import initial_guess
@@ -39,11 +39,11 @@ from planners.variants import VARIANT_SPECS
 
 
 # -- stages --------------------------------------------------------------------------------------
-def corridor_solver(problem: Problem, cache: SolverCache, profile: str, options: MechanismOptions, fixed: bool):
+def corridor_solver(problem: Problem, cache: MechanismCache, profile: str, options: MechanismOptions, fixed: bool):
     """The agent-level corridor QP of ``problem``'s shape and QP ``profile`` from ``cache`` (``fixed``:
     ``mu`` a parameter)."""
     dims = (problem.horizon, problem.n_agents - 1, len(problem.obstacles), problem.dynamics.dt, profile)
-    return cache.corridor(CorridorShape(*dims, options.inter_sample_safety, options.qp_max_iter, fixed))
+    return cache.solver(CorridorQP, CorridorShape(*dims, options.inter_sample_safety, options.qp_max_iter, fixed))
 
 
 def claim_mixing(
@@ -52,7 +52,7 @@ def claim_mixing(
     halfspaces: Halfspaces,
     nominal: TrajectorySet,
     options: MechanismOptions,
-    cache: SolverCache,
+    cache: MechanismCache,
 ) -> tuple[np.ndarray, list[SolveRecord]]:
     """Stage 2: each agent's corridor QP over its own trajectory and ``mu_i.``.
 
@@ -103,7 +103,7 @@ def fixed_split_plan(
     split: np.ndarray,
     guess: TrajectorySet,
     options: MechanismOptions,
-    cache: SolverCache,
+    cache: MechanismCache,
 ) -> AgentPlan:
     """``agent``'s corridor QP with its shares ``mu_a. = split (N-1, T+1)`` fixed, from ``guess``
     (the retries of :func:`with_fallbacks` included)."""
@@ -131,7 +131,7 @@ def solve_in_corridors(
     mixing: np.ndarray,
     guess: TrajectorySet,
     options: MechanismOptions,
-    cache: SolverCache,
+    cache: MechanismCache,
 ) -> tuple[TrajectorySet, np.ndarray, list[SolveRecord]]:
     """Each agent's corridor QP with ``mu*`` fixed (final re-solve or execution).
 
@@ -183,7 +183,7 @@ def solve_joint_qp(
     halfspaces: Halfspaces,
     nominal: TrajectorySet,
     options: MechanismOptions,
-    cache: SolverCache,
+    cache: MechanismCache,
 ):
     """P5's joint corridor QP over all agents and splits (its retry chain
     :data:`planners.solvers.settings.JOINT_QP_CHAIN`), the solver from ``cache``."""
@@ -191,7 +191,7 @@ def solve_joint_qp(
     def solve(profile: str):
         dims = (problem.n_agents, problem.horizon, len(problem.obstacles), problem.dynamics.dt, profile)
         shape = JointShape(*dims, options.inter_sample_safety, options.qp_max_iter)
-        return cache.joint(shape).solve(
+        return cache.solver(JointCorridorQP, shape).solve(
             problem, weights, halfspaces, nominal, options.bounded_mixing, options.tie_break
         )
 
@@ -229,7 +229,7 @@ def allocate(
     weights: Weights,
     variant: str,
     options: MechanismOptions,
-    cache: SolverCache,
+    cache: MechanismCache,
     guess: TrajectorySet | None = None,
     orders: Sequence[Order | None] | None = None,
     start_of: Callable[[Order | None], TrajectorySet] | None = None,
@@ -269,7 +269,7 @@ def allocate_from(
     weights: Weights,
     variant: str,
     options: MechanismOptions,
-    cache: SolverCache,
+    cache: MechanismCache,
     start: TrajectorySet | None = None,
     order: Order | None = None,
 ) -> Allocation:

@@ -6,6 +6,7 @@ import time
 
 import numpy as np
 
+from planners.cache import MechanismCache, default_cache
 from planners.errors import ValidationError
 from planners.mechanism.allocation import allocate, costs_of, solve_in_corridors
 from planners.mechanism.strategyproof import allocate_in_range, reference_range
@@ -15,7 +16,6 @@ from planners.outcome import Outcome
 from planners.problem import COST_LIMIT, Problem, as_report_multipliers, cost_bound, reported_weights
 from planners.results import Allocation, TrajectorySet
 from planners.safety import SafetyReport, check_safety
-from planners.solvers.cache import SolverCache, default_cache
 from planners.status import Status
 from planners.variants import VARIANT_SPECS
 
@@ -25,7 +25,7 @@ def run(
     multipliers,
     variant: str = "P4",
     *,
-    cache: SolverCache | None = None,
+    cache: MechanismCache | None = None,
     **options,
 ) -> Outcome:
     """Run the multistage VCG mechanism and the decentralized execution.

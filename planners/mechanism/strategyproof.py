@@ -5,7 +5,7 @@
    (:func:`planners.problem.reference_type`; default the paper's nominal ``Q``, ``Qf = Q``, ``R``),
    never with the reports, from order ``k``'s start. Its halfspace library (section 3) with every
    ``mu_ij,t`` free in ``[r_c/d, 1 - r_c/d]`` is candidate ``k``. The range depends on the scenario
-   alone: it is built once per scenario and kept in the :class:`planners.SolverCache`. Starts
+   alone: it is built once per scenario and kept in the :class:`planners.MechanismCache`. Starts
    whose reference solve fails are left out, and so are references that pass the bottleneck in
    the same order as another one (:func:`planners.stage1.passing_orders.realized_order`): of those only
    the lowest reference objective stays, at the place of the first. Both depend on the scenario
@@ -51,6 +51,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from planners.cache import MechanismCache
 from planners.geometry.halfspaces import Halfspaces, build_halfspaces
 from planners.mechanism.allocation import (
     costs_of,
@@ -65,7 +66,6 @@ from planners.options import MechanismOptions
 from planners.problem import Problem, Weights, reference_type
 from planners.results import Allocation, SolveRecord, TrajectorySet
 from planners.serialization import scenario_digest
-from planners.solvers.cache import SolverCache
 from planners.stage1.initial_guess import initial_guess
 from planners.stage1.passing_orders import Order, candidate_orders, realized_order
 from planners.stage1.solve import solve_stage1
@@ -116,12 +116,12 @@ def range_key(problem: Problem, options: MechanismOptions) -> str:
     return scenario_digest(problem, options={"stage1_orders": options.stage1_orders, **options.stage1_settings()})
 
 
-def reference_range(problem: Problem, options: MechanismOptions, cache: SolverCache) -> ReferenceRange:
+def reference_range(problem: Problem, options: MechanismOptions, cache: MechanismCache) -> ReferenceRange:
     """The range of ``problem``, built on the first call and then taken from ``cache``."""
     return cache.reference_range(range_key(problem, options), lambda: build_reference_range(problem, options, cache))
 
 
-def build_reference_range(problem: Problem, options: MechanismOptions, cache: SolverCache) -> ReferenceRange:
+def build_reference_range(problem: Problem, options: MechanismOptions, cache: MechanismCache) -> ReferenceRange:
     """Stage 1 with the public reference types from every candidate order's start."""
     started = time.perf_counter()
     weights = [reference_type(a) for a in problem.agents]
@@ -162,7 +162,7 @@ def agent_cost_bound(
     candidate: ReferenceCandidate,
     agent: int,
     options: MechanismOptions,
-    cache: SolverCache,
+    cache: MechanismCache,
 ) -> float:
     """``min J_a(theta~_a)`` for ``agent`` alone in candidate's widest corridor (every ``mu_ab`` at
     its upper bound), a lower bound on its cost in any allocation of the candidate; ``-inf`` when
@@ -186,7 +186,7 @@ def agent_cost_bound(
 
 
 def relaxed_cost_bound(
-    problem: Problem, weights: Weights, candidate: ReferenceCandidate, options: MechanismOptions, cache: SolverCache
+    problem: Problem, weights: Weights, candidate: ReferenceCandidate, options: MechanismOptions, cache: MechanismCache
 ) -> float:
     """A lower bound on the candidate's joint optimum: ``sum_a`` :func:`agent_cost_bound`."""
     return sum(agent_cost_bound(problem, weights, candidate, a, options, cache) for a in range(problem.n_agents))
@@ -197,7 +197,7 @@ def allocate_in_range(
     weights: Weights,
     reference: ReferenceRange,
     options: MechanismOptions,
-    cache: SolverCache,
+    cache: MechanismCache,
     resolve: bool = True,
 ) -> Allocation:
     """``y*``: the lowest reported social cost over the range (one joint QP per candidate).

@@ -10,19 +10,17 @@ feasible candidate), giving ``t_i < 0``; ``pivot="best"`` takes the lower of the
 
 from __future__ import annotations
 
-import atexit
-import multiprocessing
 import time
-from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
+from planners.cache import MechanismCache, default_cache
 from planners.mechanism.allocation import allocate, merged
+from planners.mechanism.pools import worker_pool
 from planners.mechanism.strategyproof import allocate_in_range, reference_range
 from planners.options import MechanismOptions
 from planners.problem import Problem, Weights
 from planners.results import Allocation, Transfers
-from planners.solvers.cache import SolverCache, default_cache
 from planners.stage1.passing_orders import candidate_orders, induced_orders, retry_orders
 from planners.stage1.reference_starts import reference_start
 from planners.status import Status
@@ -38,7 +36,7 @@ def leave_one_out(
     agent: int,
     variant: str,
     options: MechanismOptions,
-    cache: SolverCache | None = None,
+    cache: MechanismCache | None = None,
     allocation: Allocation | None = None,
 ) -> Allocation:
     """``y*_{-i}``: ``variant``'s pipeline re-run without ``agent`` (same horizon and airspace).
@@ -73,28 +71,6 @@ def leave_one_out(
     again = allocate(reduced, loo_weights, variant, options, cache, orders=retry, start_of=start_of)
     message = f"{again.message}; after the induced orders failed ({run.message})" if not again.ok else again.message
     return merged(again, (run, again), message)
-
-
-_POOLS: dict[int, ProcessPoolExecutor] = {}
-
-
-def worker_pool(workers: int) -> ProcessPoolExecutor:
-    """A process pool kept until :func:`shutdown_pools` (at the latest at exit), so its workers keep
-    their built solvers. Spawned, not forked: a worker never inherits the caller's threads, locks or
-    solver objects, whatever process calls :func:`planners.run`."""
-    if workers not in _POOLS:
-        _POOLS[workers] = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
-    return _POOLS[workers]
-
-
-def shutdown_pools() -> None:
-    """Shut the leave-one-out pools down (queued work is cancelled); the next run starts a fresh pool."""
-    while _POOLS:
-        _, pool = _POOLS.popitem()
-        pool.shutdown(wait=True, cancel_futures=True)
-
-
-atexit.register(shutdown_pools)
 
 
 def submit_leave_one_out(problem: Problem, weights: Weights, variant: str, options: MechanismOptions):
@@ -133,7 +109,7 @@ def clarke_pivot_transfers(
     allocation: Allocation,
     variant: str,
     options: MechanismOptions,
-    cache: SolverCache,
+    cache: MechanismCache,
     futures=None,
 ) -> Transfers:
     """Transfers of an ok ``allocation``, re-running ``variant``'s pipeline without each agent.

@@ -5,7 +5,7 @@ Leave-one-out run ``-i`` from candidate order ``k`` starts Stage 1 at the Stage-
 (:func:`planners.problem.reference_type`) from order ``k``'s documented start, instead of at that
 start itself. The start depends on the scenario, the order and the Stage-1 options alone, never on
 a report, so agent ``i``'s pivot still ignores ``i``'s report exactly as with ``"cold"``; it is
-solved once per scenario and kept in the :class:`planners.SolverCache`. Where the reference solve
+solved once per scenario and kept in the :class:`planners.MechanismCache`. Where the reference solve
 fails, the run starts from the order's documented guess (the ``"cold"`` start).
 
 Why: the reduced problem with the others' reports is usually close to its reference version, so
@@ -18,11 +18,11 @@ best-response search), not in a study that runs each scenario once or twice.
 
 from __future__ import annotations
 
+from planners.cache import MechanismCache
 from planners.options import MechanismOptions
 from planners.problem import Problem, reference_type
 from planners.results import TrajectorySet
 from planners.serialization import scenario_digest
-from planners.solvers.cache import SolverCache
 from planners.stage1.initial_guess import initial_guess
 from planners.stage1.passing_orders import Order
 from planners.stage1.solve import solve_stage1
@@ -35,7 +35,7 @@ def start_key(problem: Problem, order: Order | None, options: MechanismOptions) 
 
 
 def reference_start(
-    problem: Problem, order: Order | None, options: MechanismOptions, cache: SolverCache
+    problem: Problem, order: Order | None, options: MechanismOptions, cache: MechanismCache
 ) -> TrajectorySet:
     """Stage 1 of ``problem`` with the public reference types from ``order``'s start (the start
     itself when that solve fails), built on the first call and then taken from ``cache``."""

@@ -161,7 +161,7 @@ class CentralSCP:
         ``feasibility_tol``), or the guess when none was, and the status says which, so that a
         fallback started from it stays in the same basin."""
         for solver in (self._coarse_qp, self._fine_qp, self._elastic_qp, self._trial_qp):
-            solver.reset()  # a solve never depends on the solves before it (a shared SolverCache)
+            solver.reset()  # a solve never depends on the solves before it (a shared MechanismCache)
         run = _Run.build(self, problem, weights, guess)
         state = _State(run.z0, self._coarse_qp, self.settings.extrapolation, self.settings.elastic_penalty)
         started = time.perf_counter()

@@ -4,19 +4,20 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+from planners.cache import MechanismCache
 from planners.options import MechanismOptions
 from planners.problem import Problem, Weights
 from planners.results import Stage1Result, TrajectorySet
-from planners.solvers.cache import SolverCache
 from planners.stage1.initial_guess import initial_guess
-from planners.stage1.nlp import CentralShape
+from planners.stage1.nlp import CentralNLP, CentralShape
+from planners.stage1.scp import CentralSCP
 
 
 def solve_stage1(
     problem: Problem,
     weights: Weights,
     options: MechanismOptions,
-    cache: SolverCache,
+    cache: MechanismCache,
     guess: TrajectorySet | None = None,
 ) -> Stage1Result:
     """Stage 1 of ``problem`` with ``weights`` from the documented deterministic guess (or ``guess``).
@@ -31,13 +32,13 @@ def solve_stage1(
     shape = CentralShape(*dims, inter_sample=inter_sample, max_iter=options.stage1_max_iter)
     start = guess if guess is not None else TrajectorySet(*initial_guess(problem))
     if options.stage1_solver == "scp":
-        result = cache.central_scp(CentralShape(*dims, inter_sample=inter_sample)).solve(problem, weights, start)
+        result = cache.solver(CentralSCP, CentralShape(*dims, inter_sample=inter_sample)).solve(problem, weights, start)
         if result.record.success:
             return result
         # IPOPT starts where SCP stopped (its last feasible iterate, or the guess when it had
         # none), so a fallback does not leave the passing order SCP was in
-        fallback = cache.central(shape).solve(problem, weights, result.trajectories)
+        fallback = cache.solver(CentralNLP, shape).solve(problem, weights, result.trajectories)
         status = f"ipopt after scp ({result.record.return_status}): {fallback.record.return_status}"
         record = replace(fallback.record, return_status=status, seconds=fallback.record.seconds + result.record.seconds)
         return replace(fallback, record=record)
-    return cache.central(shape).solve(problem, weights, start)
+    return cache.solver(CentralNLP, shape).solve(problem, weights, start)

@@ -111,12 +111,12 @@ def test_no_leakage_between_problems_of_the_same_shape(variant, options):
     rng = np.random.default_rng(7)
     problem_a = generator.reset_world(generator.make_world(), rng)
     problem_b = generator.reset_world(generator.make_world(), rng)
-    cache = planners.SolverCache()
+    cache = planners.MechanismCache()
     first = planners.run(problem_a, [1.0, 100.0], variant, cache=cache, **options)
     other = planners.run(problem_b, [50.0, 0.02], variant, cache=cache, **options)
     size = len(cache)
     again = planners.run(problem_a, [1.0, 100.0], variant, cache=cache, **options)
-    fresh = planners.run(problem_a, [1.0, 100.0], variant, cache=planners.SolverCache(), **options)
+    fresh = planners.run(problem_a, [1.0, 100.0], variant, cache=planners.MechanismCache(), **options)
     assert first.ok and other.ok
     assert len(cache) == size  # A again reused B's solvers: nothing was rebuilt
     assert h.digest(outcome_arrays(first)) != h.digest(outcome_arrays(other))

@@ -8,7 +8,7 @@ mechanism run) plays one long episode cycling through 20 report profiles. After 
 - RSS from ``/proc/self/status`` (``VmRSS``);
 - the number of Python objects the garbage collector tracks, and the live ``planners.Outcome``
   and ``casadi.Function`` instances;
-- the size of the process-wide :class:`planners.SolverCache`.
+- the size of the process-wide :class:`planners.MechanismCache`.
 
 A step costs about 0.1-0.5 s (machine load), so 100 steps run under P4 (with the leave-one-out
 pipelines) and the ``@pytest.mark.slow`` 1,000 steps under P1 (the same pipeline without the
@@ -28,7 +28,7 @@ import pytest
 
 import aam_vcg_env
 import planners
-from planners.solvers.cache import default_cache
+from planners.cache import default_cache
 
 STATUS = Path("/proc/self/status")
 pytestmark = pytest.mark.skipif(not STATUS.exists(), reason="RSS is read from /proc/self/status (Linux)")
@@ -128,7 +128,7 @@ def test_solvers_are_shared_across_environments_and_episodes():
     # a cache of its own: the first pass over three report profiles builds one solver per shape it
     # needs (Stage 1 of N = 2 and of the leave-one-out N = 1, their corridor QPs, an IPOPT fallback
     # where PIQP stops); the second pass builds nothing
-    cache = planners.SolverCache()
+    cache = planners.MechanismCache()
     sizes = []
     for lam in ([1.0, 1.0], [100.0, 0.01], [0.02, 50.0]) * 2:
         planners.run(env.problem, lam, "P4", cache=cache)

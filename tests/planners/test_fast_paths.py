@@ -75,7 +75,7 @@ LOCAL_OPTIMUM = pytest.mark.xfail(
 def test_stage1_agrees_with_the_baseline(compact3, baseline, solver):
     """Within 0.1 % of the straightforward Opti solve, or better (both are local solvers)."""
     problem, weights = compact3
-    fast = solve_stage1(problem, weights, sampled_only(solver), planners.SolverCache())
+    fast = solve_stage1(problem, weights, sampled_only(solver), planners.MechanismCache())
     assert fast.record.success, fast.record
     stage1_feasible(problem, fast)
     assert_not_above(fast.objective, baseline.objective, 1e-3, (0.005, 0.01))
@@ -85,7 +85,7 @@ def test_scp_matches_ipopt_on_the_nominal_case():
     problem = scenarios.get("paper-nominal")
     lam = as_report_multipliers(scenarios.nominal_multipliers(), 3)
     weights = [reported_weights(a, lam[i]) for i, a in enumerate(problem.agents)]
-    cache = planners.SolverCache()
+    cache = planners.MechanismCache()
     ipopt = solve_stage1(problem, weights, sampled_only("ipopt"), cache)
     scp = solve_stage1(problem, weights, sampled_only("scp"), cache)
     assert scp.record.return_status == "converged"
@@ -119,7 +119,7 @@ def test_scp_recovers_from_a_guess_whose_tangent_qp_is_infeasible():
     states, controls = states.copy(), controls.copy()
     states[1, 1:-1], controls[1] = states[0, 1:-1], controls[0]
     result = solve_stage1(
-        problem, weights, sampled_only("scp"), planners.SolverCache(), TrajectorySet(states, controls)
+        problem, weights, sampled_only("scp"), planners.MechanismCache(), TrajectorySet(states, controls)
     )
     assert result.record.success, result.record
     assert result.record.return_status.startswith("converged (") and "elastic" in result.record.return_status
@@ -135,7 +135,7 @@ def test_the_order_search_is_not_above_ipopt_on_scaling_five_with_the_misreport(
     problem = scenarios.get("paper-scaling", n_agents=5)
     lam = as_report_multipliers(scenarios.nominal_multipliers(5), 5)
     weights = [reported_weights(a, lam[i]) for i, a in enumerate(problem.agents)]
-    cache = planners.SolverCache()
+    cache = planners.MechanismCache()
     ipopt = solve_stage1(problem, weights, sampled_only("ipopt"), cache)
     assert ipopt.record.success, ipopt.record
     results = [

@@ -148,10 +148,10 @@ def test_corridor_variants_close_to_stage1(nominal_run):
 
 
 def test_determinism_fresh_solver_cache(nominal_run, nominal_problem, nominal_multipliers):
-    """A fresh run with a new SolverCache reproduces the session's run (possibly computed by
+    """A fresh run with a new MechanismCache reproduces the session's run (possibly computed by
     another xdist worker process) to 1e-12."""
     cached = nominal_run("P1")
-    fresh = planners.run(nominal_problem, nominal_multipliers, "P1", cache=planners.SolverCache())
+    fresh = planners.run(nominal_problem, nominal_multipliers, "P1", cache=planners.MechanismCache())
     assert fresh.status is cached.status
     for name in ("states", "controls", "true_cost", "reported_cost", "transfer", "utility"):
         np.testing.assert_allclose(getattr(fresh, name), getattr(cached, name), rtol=1e-12, atol=1e-12, err_msg=name)

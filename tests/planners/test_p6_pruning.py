@@ -11,11 +11,11 @@ import pytest
 
 import planners
 from planners import scenarios
+from planners.cache import MechanismCache
 from planners.mechanism import strategyproof
 from planners.mechanism.allocation import costs_of, solve_joint_qp
 from planners.mechanism.strategyproof import allocate_in_range, reference_range, relaxed_cost_bound
 from planners.problem import reported_weights
-from planners.solvers.cache import SolverCache
 
 PROFILES = ([1.0, 1.0, 1.0], [1.0, 4.0, 0.5], [(10.0, 0.1), (1.0, 1.0), (1.0, 1.0)], [100.0, 1.0, 1.0])
 #: the outcome JSON keys compared (every number of the run; not the timings or the solver records)
@@ -34,7 +34,7 @@ def weights_of(problem: planners.Problem, multipliers) -> list:
 
 def test_relaxed_bound_is_below_each_joint_optimum_and_close_to_it(compact3):
     options = planners.MechanismOptions(stage1_orders="all")
-    cache = SolverCache()
+    cache = MechanismCache()
     full = reference_range(compact3, options, cache)
     assert len(full.candidates) >= 2
     for multipliers in PROFILES:
@@ -55,7 +55,7 @@ def test_relaxed_bound_is_below_each_joint_optimum_and_close_to_it(compact3):
 
 def test_bounds_are_solved_once_per_weight_direction(compact3):
     options = planners.MechanismOptions(stage1_orders="all")
-    cache = SolverCache()
+    cache = MechanismCache()
     candidate = reference_range(compact3, options, cache).candidates[0]
     first = relaxed_cost_bound(compact3, weights_of(compact3, [1.0, 2.0, 1.0]), candidate, options, cache)
     kept = dict(candidate.bounds)
@@ -67,7 +67,7 @@ def test_bounds_are_solved_once_per_weight_direction(compact3):
 
 
 def test_pruning_leaves_the_outcome_bit_for_bit(compact3, monkeypatch):
-    pruned, pruned_outcomes, cache = [], [], SolverCache()
+    pruned, pruned_outcomes, cache = [], [], MechanismCache()
     for multipliers in PROFILES:
         outcome = planners.run(compact3, multipliers, "P6", cache=cache, stage1_orders="all")
         assert outcome.ok, outcome.message
@@ -75,7 +75,7 @@ def test_pruning_leaves_the_outcome_bit_for_bit(compact3, monkeypatch):
         pruned_outcomes.append(outcome)
     assert max(pruned) >= 1  # the bounds do rule candidates out here
     monkeypatch.setattr(strategyproof, "PRUNE_MARGIN", np.inf)  # every candidate solved
-    cache = SolverCache()
+    cache = MechanismCache()
     for multipliers, fast in zip(PROFILES, pruned_outcomes, strict=True):
         full = planners.run(compact3, multipliers, "P6", cache=cache, stage1_orders="all")
         assert full.allocation.pruned == 0
@@ -87,7 +87,7 @@ def test_pruning_leaves_the_outcome_bit_for_bit(compact3, monkeypatch):
 
 def test_a_pivot_prunes_too(compact3):
     options = planners.MechanismOptions(stage1_orders="all")
-    cache = SolverCache()
+    cache = MechanismCache()
     weights = weights_of(compact3, [1.0, 1.0, 100.0])
     reduced = reference_range(compact3, options, cache).without(2)
     pivot = allocate_in_range(compact3.without(2), weights[:2], reduced, options, cache, resolve=False)
@@ -99,7 +99,7 @@ def test_a_pivot_prunes_too(compact3):
 def test_bounds_are_kept_per_option_the_bound_qp_reads(compact3):
     """The range is shared by runs with other QP options: the paper's unbounded mixing widens the
     corridors, so its bound is lower, and a bound kept for the bounded mixing must not serve it."""
-    cache = SolverCache()
+    cache = MechanismCache()
     bounded = planners.MechanismOptions(stage1_orders="all")
     unbounded = planners.MechanismOptions(stage1_orders="all", bounded_mixing=False)
     candidate = reference_range(compact3, bounded, cache).candidates[0]

@@ -107,7 +107,7 @@ def test_the_qp_neither_floor_solves_solves_with_the_condensed_kkt():
     lam = as_report_multipliers(bench_multipliers(10), 10)
     weights = [reported_weights(a, lam[i]) for i, a in enumerate(problem.agents)]
     options = planners.MechanismOptions().for_variant("P4")
-    allocation = leave_one_out(problem, weights, 1, "P4", options, planners.SolverCache())
+    allocation = leave_one_out(problem, weights, 1, "P4", options, planners.MechanismCache())
     assert allocation.ok, allocation.message
     stage2 = [r for r in allocation.records if r.stage == "stage2"]
     retried = [r for r in stage2 if "after" in r.return_status]

@@ -11,9 +11,9 @@ import pytest
 
 import planners
 from planners import scenarios
+from planners.cache import MechanismCache
 from planners.problem import reference_type
 from planners.results import TrajectorySet
-from planners.solvers.cache import SolverCache
 from planners.stage1 import reference_starts
 from planners.stage1.initial_guess import initial_guess
 from planners.stage1.solve import solve_stage1
@@ -36,7 +36,7 @@ def counted_reference_solves(monkeypatch):
 
 @pytest.mark.parametrize("setting", ["guess", 2])
 def test_the_pivot_ignores_the_agents_own_report(setting):
-    cache = SolverCache()
+    cache = MechanismCache()
     base = planners.run(COMPACT3, [1, 1, 1], "P4", cache=cache, loo_guess="reference", stage1_orders=setting)
     assert base.ok, base.message
     for agent, lam in ((0, 100.0), (2, 0.1)):
@@ -49,7 +49,7 @@ def test_the_pivot_ignores_the_agents_own_report(setting):
 
 
 def test_the_starts_are_solved_once_per_scenario(counted_reference_solves):
-    cache = SolverCache()
+    cache = MechanismCache()
     planners.run(COMPACT3, [1, 1, 100], "P4", cache=cache, loo_guess="reference")
     assert counted_reference_solves == [2, 2, 2]  # one reduced problem per agent
     planners.run(COMPACT3, [3, 0.5, 1], "P4", cache=cache, loo_guess="reference")
@@ -63,10 +63,10 @@ def test_the_starts_are_solved_once_per_scenario(counted_reference_solves):
 def test_the_start_is_the_reduced_problems_reference_stage1():
     options = planners.MechanismOptions(loo_guess="reference")
     reduced = COMPACT3.without(1)
-    start = reference_starts.reference_start(reduced, None, options, SolverCache())
+    start = reference_starts.reference_start(reduced, None, options, MechanismCache())
     weights = [reference_type(a) for a in reduced.agents]
     guess = TrajectorySet(*initial_guess(reduced))
-    alone = solve_stage1(reduced, weights, options, SolverCache(), guess)
+    alone = solve_stage1(reduced, weights, options, MechanismCache(), guess)
     assert alone.record.success
     assert np.array_equal(start.states, alone.trajectories.states)
     assert not np.array_equal(start.states, guess.states)
@@ -78,8 +78,8 @@ def test_a_failed_reference_solve_starts_cold(monkeypatch):
         return replace(result, record=replace(result.record, success=False, return_status="forced failure"))
 
     monkeypatch.setattr(reference_starts, "solve_stage1", failing)
-    reference = planners.run(COMPACT3, [1, 1, 100], "P4", cache=SolverCache(), loo_guess="reference")
-    cold = planners.run(COMPACT3, [1, 1, 100], "P4", cache=SolverCache(), loo_guess="cold")
+    reference = planners.run(COMPACT3, [1, 1, 100], "P4", cache=MechanismCache(), loo_guess="reference")
+    cold = planners.run(COMPACT3, [1, 1, 100], "P4", cache=MechanismCache(), loo_guess="cold")
     assert reference.ok and cold.ok
     np.testing.assert_array_equal(reference.pivot_cost, cold.pivot_cost)
     np.testing.assert_array_equal(reference.transfer, cold.transfer)
@@ -91,7 +91,7 @@ def test_reference_starts_change_the_leave_one_out_start():
     both; 2.5x fewer at N = 5), at another point."""
     problem = scenarios.get("paper-nominal")
     lam = scenarios.nominal_multipliers()
-    cache = SolverCache()
+    cache = MechanismCache()
     runs = {g: planners.run(problem, lam, "P4", cache=cache, loo_guess=g) for g in ("cold", "reference")}
     assert all(o.ok for o in runs.values())
     iterations = {

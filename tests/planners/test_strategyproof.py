@@ -14,9 +14,9 @@ from hypothesis import strategies as st
 
 import planners
 from planners import scenarios
+from planners.cache import MechanismCache
 from planners.mechanism.strategyproof import ReferenceRange, allocate_in_range, reference_range
 from planners.problem import reported_weights
-from planners.solvers.cache import SolverCache
 
 IC_RTOL = 1e-6
 SCALAR = (0.1, 0.3, 3.0, 10.0, 100.0)
@@ -62,7 +62,7 @@ def test_p6_finds_the_optimum_over_every_order(compact3):
     outcome = planners.run(compact3, lam, "P6", stage1_orders="all")
     assert outcome.ok and outcome.allocation.candidates >= 2
     options = planners.MechanismOptions(stage1_orders="all", qp_backend="ipopt")
-    cache = SolverCache()
+    cache = MechanismCache()
     full = reference_range(compact3, options, cache)
     weights = [reported_weights(a, (m, m)) for a, m in zip(compact3.agents, lam, strict=True)]
     alone = []
@@ -87,7 +87,7 @@ def test_truth_is_dominant_under_p6_and_not_under_p1(compact3):
 
 def test_p6_uses_the_public_reference_not_the_reports(compact3):
     """The range is built once per scenario and does not move with the reports."""
-    cache = SolverCache()
+    cache = MechanismCache()
     options = planners.MechanismOptions(stage1_orders=2)
     first = reference_range(compact3, options, cache)
     planners.run(compact3, [100.0, 1.0, 0.1], "P6", cache=cache, stage1_orders=2)
