@@ -29,7 +29,7 @@ from aam_vcg_env.actions import ActionCodec
 from aam_vcg_env.config import make_config
 from aam_vcg_env.generators import ScenarioGenerator, make_generator
 from aam_vcg_env.outcome_cache import OutcomeCache
-from aam_vcg_env.rendering.tables import outcome_summary, outcome_table
+from aam_vcg_env.rendering.text import outcome_summary, outcome_table
 from aam_vcg_env.rewards import RewardFunction, make_reward, utility_scale
 
 TYPE_SIZE = 36  # Q (16) + Qf (16) + R (4)

@@ -24,7 +24,7 @@ import numpy as np
 
 import planners
 from aam_vcg_env.cli.mechanism_flags import add_mechanism_flags, mechanism_options, parse_orders, parse_variants  # noqa: F401
-from aam_vcg_env.rendering.tables import outcome_summary, outcome_table
+from aam_vcg_env.rendering.text import outcome_summary, outcome_table
 from planners import scenarios
 
 DEFAULT_RESULTS = Path("results")
@@ -83,8 +83,8 @@ def parse_int_list(text: str, field: str) -> list[int]:
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from aam_vcg_env.rendering.tables import bench_table
-    from aam_vcg_env.studies.bench import report_json, run_benchmark
+    from aam_vcg_env.benchmark import report_json, run_benchmark
+    from aam_vcg_env.rendering.text import bench_table
 
     agents = parse_int_list(args.agents, "agents")
     if any(n < 2 for n in agents):

@@ -7,8 +7,8 @@ keeps every finished run and a re-run computes only the missing ones. Tasks run 
 executor interface (:mod:`.executors`): in this process, a local process pool, or Ray.
 
 Modules: :mod:`.tasks`, :mod:`.store`, :mod:`.executors`, :mod:`.runner`, :mod:`.progress`,
-:mod:`.tables`, the best-response :mod:`.search`, the studies :mod:`.sweep`, :mod:`.montecarlo`,
-:mod:`.probe`, :mod:`.report`, and the mechanism benchmark :mod:`.bench`. Their figures are
+:mod:`.tidy`, :mod:`.outputs`, the best-response :mod:`.search`, the studies :mod:`.sweep`, :mod:`.montecarlo`,
+:mod:`.probe`, :mod:`.report` (the mechanism benchmark is :mod:`aam_vcg_env.benchmark`). Their figures are
 :mod:`aam_vcg_env.rendering.study_figures`; :mod:`aam_vcg_env.cli.studies` adds the ``aam-vcg``
 subcommands. See docs/studies.md.
 """

@@ -23,10 +23,10 @@ import pandas as pd
 
 import planners
 from aam_vcg_env.studies.executors import BACKENDS, make_executor
+from aam_vcg_env.studies.outputs import write_json
 from aam_vcg_env.studies.progress import make_progress
 from aam_vcg_env.studies.runner import StudyRunner
 from aam_vcg_env.studies.store import ResultStore
-from aam_vcg_env.studies.tables import write_json
 from aam_vcg_env.studies.tasks import Task, normalize_options
 
 

@@ -33,8 +33,9 @@ from scipy import stats
 import planners
 from aam_vcg_env.rendering import study_figures as figures
 from aam_vcg_env.studies.common import Study, StudyResult, StudySettings
-from aam_vcg_env.studies.tables import console_table, save_summary, tidy_table, write_table
+from aam_vcg_env.studies.outputs import console_table, save_summary, write_table
 from aam_vcg_env.studies.tasks import MONTECARLO, Task, montecarlo_case
+from aam_vcg_env.studies.tidy import tidy_table
 from planners import scenarios
 from planners.options import check_variant
 

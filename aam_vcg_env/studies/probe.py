@@ -39,9 +39,10 @@ from aam_vcg_env.rewards import USABLE_STATUSES, utility_scale
 from aam_vcg_env.studies.common import Study, StudyResult, StudySettings
 from aam_vcg_env.studies.executors import default_workers
 from aam_vcg_env.studies.exploitability import gains_table, nash_conv_table, resolve_profile
+from aam_vcg_env.studies.outputs import console_table, save_summary, write_table
 from aam_vcg_env.studies.search import BestResponseResult, search_best_response
-from aam_vcg_env.studies.tables import console_table, save_summary, tidy_table, write_table
 from aam_vcg_env.studies.tasks import MONTECARLO, Task, build_problem, scenario_spec
+from aam_vcg_env.studies.tidy import tidy_table
 from planners.options import check_variant
 
 _USABLE = tuple(s.value for s in USABLE_STATUSES)

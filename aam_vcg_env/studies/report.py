@@ -21,7 +21,7 @@ import markdown
 
 import planners
 from aam_vcg_env.studies.common import MANIFEST
-from aam_vcg_env.studies.tables import write_text
+from aam_vcg_env.studies.outputs import write_text
 
 ORDER = {"sweep": 0, "montecarlo": 1, "probe": 2}
 TITLES = {"sweep": "Misreport sweep", "montecarlo": "Monte Carlo (the paper's protocol)", "probe": "Incentive probe"}

@@ -24,8 +24,9 @@ import pandas as pd
 import planners
 from aam_vcg_env.rendering import study_figures as figures
 from aam_vcg_env.studies.common import Study, StudyResult, StudySettings, comma_numbers
-from aam_vcg_env.studies.tables import console_table, save_summary, tidy_table, write_table
+from aam_vcg_env.studies.outputs import console_table, save_summary, write_table
 from aam_vcg_env.studies.tasks import MONTECARLO, Task, build_problem, scenario_spec
+from aam_vcg_env.studies.tidy import tidy_table
 from planners.options import check_variant
 
 DEFAULT_GRID = "logspace(-2,2,9)"

@@ -31,7 +31,7 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 import planners
-from aam_vcg_env.rendering.tables import outcome_summary
+from aam_vcg_env.rendering.text import outcome_summary
 from planners import scenarios
 from planners.geometry.bezier import bezier_control_points, bezier_min_norm, hull_distance, separating_direction
 from planners.safety import check_safety, continuous_margins

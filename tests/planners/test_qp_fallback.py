@@ -81,7 +81,7 @@ def test_explicit_retries_and_the_ipopt_backend():
 def test_the_stalled_stage2_qp_of_scaling_five_solves_with_the_floor():
     """The case the floor is for: beside a x100 report on paper-scaling N = 5, PIQP at its default
     floor stalls to the iteration limit on the misreporter's Stage-2 QP; the retry solves it."""
-    from aam_vcg_env.studies.bench import bench_multipliers, bench_problem
+    from aam_vcg_env.benchmark import bench_multipliers, bench_problem
 
     problem = bench_problem(5)
     outcome = planners.run(problem, bench_multipliers(5), "P1")
@@ -99,7 +99,7 @@ def test_the_qp_neither_floor_solves_solves_with_the_condensed_kkt():
     the bench), the x100 misreporter's Stage-2 QP stalls to the iteration limit at both
     regularization floors; the condensed KKT solves it, so no corridor QP of the allocation falls
     back to IPOPT."""
-    from aam_vcg_env.studies.bench import bench_multipliers, bench_problem
+    from aam_vcg_env.benchmark import bench_multipliers, bench_problem
     from planners.mechanism.transfers import leave_one_out
     from planners.problem import as_report_multipliers, reported_weights
 

@@ -12,7 +12,7 @@ import pytest
 
 import planners
 from aam_vcg_env import cli
-from aam_vcg_env.studies.bench import PAPER_TABLE_I, report_json, run_benchmark, solve_counts
+from aam_vcg_env.benchmark import PAPER_TABLE_I, report_json, run_benchmark, solve_counts
 from planners.results import SolveRecord
 
 ROW_KEYS = {

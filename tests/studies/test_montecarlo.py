@@ -15,8 +15,8 @@ from conftest import montecarlo_case
 import planners
 from aam_vcg_env import cli
 from aam_vcg_env.studies.store import ResultStore
-from aam_vcg_env.studies.tables import TIDY_COLUMNS
 from aam_vcg_env.studies.tasks import build_problem
+from aam_vcg_env.studies.tidy import TIDY_COLUMNS
 from planners import scenarios
 
 SEED, RUNS, VARIANTS = 1, 2, ("P1", "P4")

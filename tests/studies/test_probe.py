@@ -15,7 +15,7 @@ import pytest
 
 import planners
 from aam_vcg_env import cli
-from aam_vcg_env.studies.tables import TIDY_COLUMNS
+from aam_vcg_env.studies.tidy import TIDY_COLUMNS
 
 ARGV = [
     "probe", "--scenario", "compact", "--agents", "2", "--variants", "P1,P4", "--grid", "5", "--refine-evals", "4",

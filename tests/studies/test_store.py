@@ -13,10 +13,11 @@ import pytest
 import planners
 from aam_vcg_env.studies.executors import InlineExecutor, ProcessExecutor, make_executor
 from aam_vcg_env.studies.montecarlo import bootstrap_ci
+from aam_vcg_env.studies.outputs import markdown_table, write_table
 from aam_vcg_env.studies.store import ResultStore
 from aam_vcg_env.studies.sweep import parse_grid
-from aam_vcg_env.studies.tables import TIDY_COLUMNS, markdown_table, tidy_table, write_table
 from aam_vcg_env.studies.tasks import ERROR_STATUS, Task, error_numbers
+from aam_vcg_env.studies.tidy import TIDY_COLUMNS, tidy_table
 
 COMPACT = {"name": "compact", "n_agents": 2}
 

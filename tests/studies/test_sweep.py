@@ -13,7 +13,7 @@ import planners
 from aam_vcg_env import cli
 from aam_vcg_env.studies.common import StudySettings
 from aam_vcg_env.studies.sweep import run_sweep
-from aam_vcg_env.studies.tables import TIDY_COLUMNS
+from aam_vcg_env.studies.tidy import TIDY_COLUMNS
 
 SWEEP = {"scenario": "compact", "n_agents": 2, "variants": ("P1", "P4"), "agent": 1, "multipliers": "LOGSPACE(-2,2,5)"}
 GRID = [0.01, 0.1, 1.0, 10.0, 100.0]
