@@ -31,7 +31,6 @@ slower; timings in docs/performance.md).
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import casadi as ca
@@ -40,11 +39,12 @@ import numpy as np
 from planners.cost import trajectory_cost
 from planners.geometry.halfspaces import Halfspaces
 from planners.problem import AgentSpec, Dynamics
-from planners.results import AgentPlan, SolveRecord
+from planners.results import AgentPlan
 from planners.solvers.bounds import trajectory_bounds
+from planners.solvers.casadi_qp import CasadiQP
 from planners.solvers.layout import TrajectoryLayout
 from planners.solvers.parameters import ParameterBlocks, weight_values
-from planners.solvers.settings import QP_MAX_ITER, QP_PROFILES
+from planners.solvers.settings import QP_MAX_ITER
 from planners.solvers.symbolic import bezier_points, dynamics_rows, select, trajectory_cost_expr
 
 
@@ -102,8 +102,6 @@ class CorridorQP:
     """The corridor QP of one shape, built once; :meth:`solve` per agent and stage."""
 
     def __init__(self, shape: CorridorShape) -> None:
-        if shape.profile not in QP_PROFILES:
-            raise ValueError(f"profile: expected one of {tuple(QP_PROFILES)}, got {shape.profile!r}")
         self.shape = shape
         T, n_b, n_o = shape.horizon, shape.n_others, shape.n_obstacles
         fixed = shape.fixed_mixing
@@ -162,15 +160,10 @@ class CorridorQP:
                     obstacle_rows.append(ca.dot(i_obs_normal[:, col], point) - i_obs_offset[col])
         g += pair_rows + obstacle_rows
         n_dyn = 4 * T
-        self._lbg = np.concatenate([np.zeros(n_dyn), np.full(len(pair_rows), -np.inf), np.zeros(len(obstacle_rows))])
-        self._ubg = np.concatenate([np.zeros(n_dyn), np.zeros(len(pair_rows)), np.full(len(obstacle_rows), np.inf)])
+        lbg = np.concatenate([np.zeros(n_dyn), np.full(len(pair_rows), -np.inf), np.zeros(len(obstacle_rows))])
+        ubg = np.concatenate([np.zeros(n_dyn), np.zeros(len(pair_rows)), np.full(len(obstacle_rows), np.inf)])
         prob = {"x": z, "p": blocks.vector_symbol, "f": objective, "g": ca.vertcat(*g)}
-        profile = QP_PROFILES[shape.profile]
-        options = profile.casadi_options(shape.max_iter)
-        if profile.backend == "ipopt":
-            self._solver = ca.nlpsol("corridor_qp", "ipopt", prob, options)
-        else:
-            self._solver = ca.qpsol("corridor_qp", "piqp", prob, options)
+        self._qp = CasadiQP("corridor_qp", prob, lbg, ubg, shape.profile, shape.max_iter)
 
     def solve(
         self,
@@ -215,16 +208,9 @@ class CorridorQP:
         if fixed:
             values["mixing"] = mixing_low
         params = self.parameters.pack(values)
-        started = time.perf_counter()
-        sol = self._solver(x0=z0, p=params, lbx=lbz, ubx=ubz, lbg=self._lbg, ubg=self._ubg)
-        seconds = time.perf_counter() - started
-        stats = self._solver.stats()
-        z = np.asarray(sol["x"]).ravel()
+        z, record = self._qp.solve(stage, z0, params, lbz, ubz)
         states, controls = self.layout.split(z)
         mixing = mixing_low.copy() if fixed else self.layout.extras(z).T.reshape(self.shape.n_others, T + 1)
-        status = str(stats.get("return_status", "unknown"))
-        success = bool(stats.get("success", False)) and bool(np.all(np.isfinite(z)))
-        record = SolveRecord(stage, success, status, int(stats.get("iter_count", stats.get("iter", -1)) or -1), seconds)
         cost = trajectory_cost(states[0], controls[0], agent.goal, *weights)
         return AgentPlan(states[0], controls[0], mixing, cost, record)
 

@@ -17,7 +17,6 @@ prefers the even split where the optimum leaves ``mu`` free.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 from itertools import combinations
 
@@ -29,9 +28,10 @@ from planners.geometry.halfspaces import Halfspaces
 from planners.problem import Dynamics, Problem
 from planners.results import SolveRecord, TrajectorySet
 from planners.solvers.bounds import trajectory_bounds
+from planners.solvers.casadi_qp import CasadiQP
 from planners.solvers.layout import TrajectoryLayout
 from planners.solvers.parameters import ParameterBlocks, weight_values
-from planners.solvers.settings import QP_MAX_ITER, QP_PROFILES
+from planners.solvers.settings import QP_MAX_ITER
 from planners.solvers.symbolic import bezier_points, dynamics_rows, select, trajectory_cost_expr
 
 
@@ -57,8 +57,6 @@ class JointCorridorQP:
     """The P5 joint QP for one shape, built once."""
 
     def __init__(self, shape: JointShape) -> None:
-        if shape.profile not in QP_PROFILES:
-            raise ValueError(f"profile: expected one of {tuple(QP_PROFILES)}, got {shape.profile!r}")
         self.shape = shape
         n, T, n_o = shape.n_agents, shape.horizon, shape.n_obstacles
         self.pairs = list(combinations(range(n), 2))
@@ -131,15 +129,9 @@ class JointCorridorQP:
                         lo.append(0.0)
                         hi.append(np.inf)
         g += rows
-        self._lbg = np.concatenate(lbg + [np.array(lo)])
-        self._ubg = np.concatenate(ubg + [np.array(hi)])
+        lbg, ubg = np.concatenate(lbg + [np.array(lo)]), np.concatenate(ubg + [np.array(hi)])
         prob = {"x": z, "p": blocks.vector_symbol, "f": objective, "g": ca.vertcat(*g)}
-        profile = QP_PROFILES[shape.profile]
-        options = profile.casadi_options(shape.max_iter)
-        if profile.backend == "ipopt":
-            self._solver = ca.nlpsol("joint_qp", "ipopt", prob, options)
-        else:
-            self._solver = ca.qpsol("joint_qp", "piqp", prob, options)
+        self._qp = CasadiQP("joint_qp", prob, lbg, ubg, shape.profile, shape.max_iter)
 
     def solve(
         self,
@@ -187,11 +179,7 @@ class JointCorridorQP:
             values["interval_obstacle_normal"] = halfspaces.interval_obstacle_normal
             values["interval_obstacle_offset"] = halfspaces.interval_obstacle_offset
         params = self.parameters.pack(values)
-        started = time.perf_counter()
-        sol = self._solver(x0=z0, p=params, lbx=lbz, ubx=ubz, lbg=self._lbg, ubg=self._ubg)
-        seconds = time.perf_counter() - started
-        stats = self._solver.stats()
-        z = np.asarray(sol["x"]).ravel()
+        z, record = self._qp.solve("joint", z0, params, lbz, ubz)
         states, controls = self.layout.split(z)
         n = self.shape.n_agents
         mixing = np.zeros((n, n, T + 1))
@@ -199,10 +187,6 @@ class JointCorridorQP:
         for q, (i, j) in enumerate(self.pairs):
             mixing[i, j] = extras[:, q]
             mixing[j, i] = 1.0 - extras[:, q]
-        success = bool(stats.get("success", False)) and bool(np.all(np.isfinite(z)))
-        record = SolveRecord(
-            "joint", success, str(stats.get("return_status", "unknown")), int(stats.get("iter_count", -1)), seconds
-        )
         return JointSolution(TrajectorySet(states, controls), mixing, record)
 
     def _pair_values(self, halfspaces: Halfspaces, names: tuple[str, ...]) -> dict[str, np.ndarray]:
