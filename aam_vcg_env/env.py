@@ -13,6 +13,9 @@ Observation of agent ``i`` (a ``Box`` of ``36 + 9 N (+ 2)`` floats, in this orde
 Only the agent's own type is in its observation; the others' starts, goals and landing times
 are public. ``state()`` concatenates every agent's type and public data (and, with several
 rounds, all cumulative transfers and the round progress).
+
+Infos: one fixed set of numeric keys at ``reset`` and at every ``step``
+(:data:`aam_vcg_env.infos.INFO_SCHEMA`); the run's strings are in :meth:`LandingParallelEnv.run_info`.
 """
 
 from __future__ import annotations
@@ -28,17 +31,14 @@ import planners
 from aam_vcg_env.actions import ActionCodec
 from aam_vcg_env.config import make_config
 from aam_vcg_env.generators import ScenarioGenerator, make_generator
+from aam_vcg_env.infos import MISSING, NOT_RUN, NOT_RUN_NAME, RunInfo, missing_multiplier, number
 from aam_vcg_env.outcome_cache import OutcomeCache
 from aam_vcg_env.rendering.tables import outcome_summary, outcome_table
 from aam_vcg_env.rewards import RewardFunction, make_reward, utility_scale
 
 TYPE_SIZE = 36  # Q (16) + Qf (16) + R (4)
 PUBLIC_SIZE = 9  # x0 (4) + goal (4) + landing time (1)
-
-
-def _none_if_nan(value: float) -> float | None:
-    value = float(value)
-    return None if value != value else value
+COST_KEYS = ("true_cost", "reported_cost", "pivot_cost", "transfer", "utility")  # per-agent outcome arrays
 
 
 class LandingParallelEnv(ParallelEnv):
@@ -51,7 +51,7 @@ class LandingParallelEnv(ParallelEnv):
     """
 
     metadata = {
-        "name": "aam_vcg_landing_v0",
+        "name": "aam_vcg_landing_v1",
         "render_modes": ["rgb_array", "human", "ansi"],
         "render_fps": 10,
         "is_parallelizable": True,
@@ -115,7 +115,7 @@ class LandingParallelEnv(ParallelEnv):
         self.cumulative_transfer = np.zeros(self.n_agents)
         self.last_outcome = None
         self._start_round()
-        infos = {a: {"scenario": self.problem.name, "round": 0} for a in self.agents}
+        infos = {a: self._info(None, i, MISSING) for i, a in enumerate(self.agents)}
         return self._observations(), infos
 
     def _start_round(self) -> None:
@@ -189,26 +189,45 @@ class LandingParallelEnv(ParallelEnv):
             parts += [self.cumulative_transfer, [self.round / self.rounds]]
         return np.concatenate(parts).astype(np.float64)
 
-    def _info(self, outcome: planners.Outcome, i: int, reward: float) -> dict[str, Any]:
-        lam_q, lam_r = (float(v) for v in outcome.multipliers[i])
+    def _info(self, outcome: planners.Outcome | None, i: int, reward: float) -> dict[str, Any]:
+        """Agent ``i``'s info: the keys of :data:`aam_vcg_env.infos.INFO_SCHEMA`, all numbers, never NaN
+        (``outcome=None`` before the first step)."""
+        if outcome is None:
+            multiplier = missing_multiplier(self.codec.n_terms)
+            costs = dict.fromkeys(COST_KEYS, MISSING)
+            code, safe, separation, calls, seconds = NOT_RUN, False, MISSING, 0, MISSING
+        else:
+            lam = outcome.multipliers[i].astype(np.float64)
+            multiplier = float(lam[0]) if self.codec.n_terms == 1 else lam.copy()
+            costs = {key: number(getattr(outcome, key)[i]) for key in COST_KEYS}
+            code, safe = planners.status_code(outcome.status), bool(outcome.safe)
+            separation, calls = number(outcome.min_separation), int(outcome.central_calls)
+            seconds = number(outcome.timings.get("total_s", MISSING))
         info = {
-            "multiplier": lam_q if self.codec.n_terms == 1 else (lam_q, lam_r),
-            "true_cost": _none_if_nan(outcome.true_cost[i]),
-            "reported_cost": _none_if_nan(outcome.reported_cost[i]),
-            "pivot_cost": _none_if_nan(outcome.pivot_cost[i]),
-            "transfer": _none_if_nan(outcome.transfer[i]),
-            "utility": _none_if_nan(outcome.utility[i]),
-            "reward": reward,
-            "status": outcome.status.value,
-            "safe": bool(outcome.safe),
-            "min_separation": _none_if_nan(outcome.min_separation),
-            "central_calls": int(outcome.central_calls),
-            "round": self.round,
+            "multiplier": multiplier,
+            **costs,
+            "reward": number(reward),
+            "status_code": code,
+            "safe": safe,
+            "min_separation": separation,
+            "central_calls": calls,
+            "round": int(self.round),
             "cumulative_transfer": float(self.cumulative_transfer[i]),
         }
         if self.config["include_timings"]:
-            info["timings"] = dict(outcome.timings)
+            info["mechanism_seconds"] = seconds
         return info
+
+    def run_info(self) -> RunInfo:
+        """The last run's scenario name, status name and message (the strings the infos leave out)."""
+        outcome = self.last_outcome
+        if outcome is None:
+            return RunInfo(self.problem.name, self.variant, self.round, NOT_RUN_NAME, NOT_RUN, "")
+        status = outcome.status
+        return RunInfo(
+            outcome.problem.name, outcome.variant, self.round, status.value, planners.status_code(status),
+            outcome.message,
+        )  # fmt: skip
 
     # -- rendering ---------------------------------------------------------------------------------
     def render(self):
@@ -243,7 +262,7 @@ def raw_env(**config: Any) -> LandingParallelEnv:
 
 
 def parallel_env(**config: Any) -> LandingParallelEnv:
-    """``aam_vcg_env/Landing-v0`` as a PettingZoo ``ParallelEnv``."""
+    """``aam_vcg_env/Landing-v1`` as a PettingZoo ``ParallelEnv``."""
     return LandingParallelEnv(**config)
 
 

@@ -1,9 +1,11 @@
-"""``aam_vcg_env/SingleReport-v0``: one learning agent reports, the others follow fixed policies.
+"""``aam_vcg_env/SingleReport-v1``: one learning agent reports, the others follow fixed policies.
 
 A Gymnasium ``Env`` over :class:`aam_vcg_env.env.LandingParallelEnv`: the learner's
 observation and action spaces are those of its agent in the parallel env; every other agent
 acts through a report policy (anything with ``act(observation) -> action``; truthful when
 not given). The learner is a fixed index, or drawn per episode with ``learner="random"``.
+Its info is the learner's info of the parallel env (:data:`aam_vcg_env.infos.INFO_SCHEMA`) plus
+``learner``, at reset and at every step; :meth:`SingleReportEnv.run_info` has the run's strings.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import gymnasium as gym
 import numpy as np
 
 from aam_vcg_env.env import LandingParallelEnv
+from aam_vcg_env.infos import RunInfo
 from aam_vcg_env.policy import ReportPolicy
 from planners import ValidationError
 
@@ -97,6 +100,10 @@ class SingleReportEnv(gym.Env):
         me = names[self.learner]
         info = dict(infos[me], learner=self.learner)
         return observations[me], rewards[me], terminations[me], truncations[me], info
+
+    def run_info(self) -> RunInfo:
+        """The last run's scenario name, status name and message (:meth:`LandingParallelEnv.run_info`)."""
+        return self.parallel.run_info()
 
     def render(self):
         return self.parallel.render()

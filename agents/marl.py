@@ -12,6 +12,11 @@ slots of the same vector env through :class:`AgentSlots`; the learners run ``PPO
 threads and every env step waits until all of them have chosen their actions (a barrier), so
 they learn simultaneously on the same joint rollouts.
 
+SuperSuit merges the infos of the reset that follows a finished episode over that episode's last
+step infos (``{**step, **reset}``); the env's infos have the same keys at reset and at a step
+(:data:`aam_vcg_env.INFO_SCHEMA`), so :class:`ResetInfosAside` moves the reset's under one key,
+``"reset_info"``, and SB3 sees the last step's numbers.
+
 :class:`MultiplierLog` records, per env step, every agent's reward and ``log10 lambda`` (the
 learning curve) and writes their means to SB3's logger (TensorBoard with ``tensorboard_log``).
 """
@@ -25,6 +30,7 @@ from typing import Any
 
 import numpy as np
 import supersuit as ss
+from pettingzoo.utils.wrappers import BaseParallelWrapper
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor
@@ -65,11 +71,20 @@ class SeededMonitor(VecMonitor):
         return super().reset()
 
 
+class ResetInfosAside(BaseParallelWrapper):
+    """The parallel env with each agent's reset info under ``"reset_info"``, so that SuperSuit's merge of
+    the next episode's reset infos over a finished episode's step infos keeps the step's values on top."""
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        observations, infos = self.env.reset(seed=seed, options=options)
+        return observations, {agent: {"reset_info": info} for agent, info in infos.items()}
+
+
 def make_vec_env(copies: int = 1, workers: int = 0, seed: int = 0, **config: Any) -> SeededMonitor:
     """The SB3 vector env of ``copies`` x ``N`` agent slots (slot ``c N + i`` is agent ``i`` of copy ``c``)."""
     config.setdefault("reward_mode", "scaled")
     parallel = aam_vcg_env.parallel_env(**config)
-    venv = ss.pettingzoo_env_to_vec_env_v1(parallel)
+    venv = ss.pettingzoo_env_to_vec_env_v1(ResetInfosAside(parallel))
     venv = ss.concat_vec_envs_v1(venv, copies, num_cpus=workers, base_class="stable_baselines3")
     venv = SeededMonitor(venv)
     venv.seed(seed)

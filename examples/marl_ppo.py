@@ -1,6 +1,6 @@
 """Every agent learns at once: PPO on the ParallelEnv through SuperSuit, then the NashConv of what it learned.
 
-All agents of ``aam_vcg_env/Landing-v0`` learn their report multipliers simultaneously
+All agents of ``aam_vcg_env/Landing-v1`` learn their report multipliers simultaneously
 (:mod:`agents.marl`: SuperSuit's ``pettingzoo_env_to_vec_env_v1`` and ``concat_vec_envs_v1``,
 one stable-baselines3 PPO policy shared by all agents and conditioned on the observation, which
 starts with the agent's own type; ``--independent`` for one policy per agent). Continuous actions

@@ -1,6 +1,6 @@
 """Probe incentive compatibility with PPO: can a learning aircraft gain by misreporting?
 
-One agent learns its report multiplier with stable-baselines3 PPO in ``SingleReport-v0``; the
+One agent learns its report multiplier with stable-baselines3 PPO in ``SingleReport-v1``; the
 others report truthfully. Actions are a discrete grid of multipliers, and the environment's
 outcome cache makes every revisit of a report profile free (the mechanism is deterministic), so
 on a fixed scenario training costs one mechanism run per grid point plus PPO's own updates.

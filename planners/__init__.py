@@ -11,11 +11,12 @@ from planners.problem import AgentSpec, Dynamics, Obstacle, Problem, as_report_m
 from planners.safety import SafetyReport, check_safety
 from planners.serialization import problem_from_dict, problem_to_dict
 from planners.solver_cache import SolverCache
-from planners.status import Status
+from planners.status import STATUS_CODES, Status, status_code
 
 __all__ = [
     "VARIANTS",
     "SCHEMA",
+    "STATUS_CODES",
     "AgentSpec",
     "Dynamics",
     "MechanismOptions",
@@ -32,4 +33,5 @@ __all__ = [
     "problem_from_dict",
     "problem_to_dict",
     "run",
+    "status_code",
 ]

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from enum import Enum
+from types import MappingProxyType
 
 
 class Status(str, Enum):
@@ -30,3 +32,24 @@ class Status(str, Enum):
 
     def __str__(self) -> str:
         return self.value
+
+
+#: every status's number, as the environment's ``status_code`` carries it (fixed: a new status gets a
+#: new number, an old number never changes meaning)
+STATUS_CODES: Mapping[int, Status] = MappingProxyType(
+    {
+        0: Status.OK,
+        1: Status.STAGE1_FAILED,
+        2: Status.CORRIDOR_FAILED,
+        3: Status.FINAL_INFEASIBLE,
+        4: Status.EXECUTION_FAILED,
+        5: Status.PIVOT_FAILED,
+        6: Status.UNSAFE,
+    }
+)
+
+
+def status_code(status: Status | str) -> int:
+    """The number of ``status`` in :data:`STATUS_CODES` (a ``ValueError`` for an unknown status)."""
+    status = Status(status)
+    return next(code for code, s in STATUS_CODES.items() if s is status)

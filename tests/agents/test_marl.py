@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 import aam_vcg_env
+import planners
 from aam_vcg_env.studies.exploitability import resolve_profile
 from agents.marl import PPO_DEFAULTS, AgentSlots, learned_multipliers, make_vec_env, train
 
@@ -47,7 +48,9 @@ def test_supersuit_conversion_passes_sb3_vec_env_checks():
             obs, rewards, dones, infos = venv.step(actions)
             assert obs.shape == (4, OBS_SIZE) and rewards.shape == (4,) and np.all(np.isfinite(rewards))
             assert dones.all()  # one-shot: every step ends the episode, SuperSuit resets
-            assert [info["status"] for info in infos] == ["ok"] * 4
+            # the last step's numbers, not the next reset's (SuperSuit merges those over them: ResetInfosAside)
+            assert [info["status_code"] for info in infos] == [planners.status_code("ok")] * 4
+            assert all(info["round"] == 1 and info["reset_info"]["status_code"] == -1 for info in infos)
             assert all("episode" in info for info in infos)  # VecMonitor's episode statistics
         venv.close()
     assert not unexpected(caught)

@@ -27,11 +27,13 @@ import aam_vcg_env
 import planners
 from aam_vcg_env import scenarios
 from aam_vcg_env.env import PUBLIC_SIZE, TYPE_SIZE, LandingParallelEnv
+from aam_vcg_env.infos import BASE_KEYS, MISSING, NOT_RUN
 from aam_vcg_env.outcome_cache import problem_fingerprint
 from aam_vcg_env.rewards import utility_scale
 
 COMPACT = {"scenario": "compact", "n_agents": 2}
-INFO_KEYS = {"true_cost", "reported_cost", "pivot_cost", "transfer", "utility", "multiplier", "status", "safe"}
+INFO_KEYS = {"true_cost", "reported_cost", "pivot_cost", "transfer", "utility", "multiplier", "status_code", "safe"}
+OK, FINAL_INFEASIBLE = planners.status_code("ok"), planners.status_code("final_infeasible")
 #: compact(3) under P4 with the paper's unbounded mixing: the final re-solve is infeasible (a real failure)
 FAILING = {
     "scenario": "compact",
@@ -127,7 +129,10 @@ def test_spaces_and_observations_are_consistent():
         assert observations[agent].shape == (TYPE_SIZE + PUBLIC_SIZE * 2 + 2,)
         assert observations[agent].dtype == np.float64
         assert env.observation_space(agent).contains(observations[agent])
-    assert infos["agent_0"] == {"scenario": "compact-2", "round": 0}
+    # before the first step: the schema's keys, MISSING numbers and NOT_RUN (the strings are in run_info())
+    assert set(infos["agent_0"]) == set(BASE_KEYS)
+    assert infos["agent_0"]["status_code"] == NOT_RUN and infos["agent_0"]["round"] == 0
+    assert env.run_info().scenario == "compact-2" and env.run_info().status == "not_run"
 
 
 def test_observation_layout_matches_the_docstring():
@@ -288,13 +293,19 @@ def test_render_modes_return_what_they_promise(capsys):
     assert make().render() is None  # render_mode None
 
 
-def test_registries_have_the_landing_env():
-    assert aam_vcg_env.LANDING_ID == "aam_vcg_env/Landing-v0"
-    assert "aam_vcg_env/Landing-v0" in pettingzoo.parallel_registry
-    assert "aam_vcg_env/Landing-v0" in pettingzoo.aec_registry
-    par = pettingzoo.make("parallel", "aam_vcg_env/Landing-v0", **COMPACT, rounds=2)
+@pytest.mark.parametrize("landing_id", ["aam_vcg_env/Landing-v1", "aam_vcg_env/Landing-v0"])
+def test_registries_have_the_landing_env(landing_id):
+    """``Landing-v1`` (the numeric info schema) and its documented alias ``Landing-v0``: the same env."""
+    assert aam_vcg_env.LANDING_ID == "aam_vcg_env/Landing-v1"
+    assert aam_vcg_env.ID_ALIASES["aam_vcg_env/Landing-v0"] == aam_vcg_env.LANDING_ID
+    assert landing_id in pettingzoo.parallel_registry
+    assert landing_id in pettingzoo.aec_registry
+    par = pettingzoo.make("parallel", landing_id, **COMPACT, rounds=2)
     assert isinstance(par, LandingParallelEnv) and par.rounds == 2 and par.n_agents == 2
-    aec = pettingzoo.make("aec", "aam_vcg_env/Landing-v0", **COMPACT)
+    assert par.metadata["name"] == "aam_vcg_landing_v1"
+    _, infos = par.reset(seed=0)
+    assert set(infos["agent_0"]) == set(BASE_KEYS)
+    aec = pettingzoo.make("aec", landing_id, **COMPACT)
     assert isinstance(aec, pettingzoo.AECEnv)
     assert isinstance(aec.unwrapped, LandingParallelEnv)
     aec.reset(seed=0)
@@ -391,9 +402,9 @@ def test_infos_carry_the_outcome_per_agent():
     reported = np.array([infos[a]["reported_cost"] for a in env.possible_agents])
     for i, agent in enumerate(env.possible_agents):
         info = infos[agent]
-        assert INFO_KEYS <= set(info)
-        assert "timings" not in info
-        assert info["status"] == "ok" and info["safe"] is True
+        assert INFO_KEYS <= set(info) and set(info) == set(BASE_KEYS)
+        assert "mechanism_seconds" not in info
+        assert info["status_code"] == OK and info["safe"] is True
         assert info["multiplier"] == (100.0, 0.01)[i]
         for key in ("true_cost", "reported_cost", "pivot_cost", "transfer", "utility"):
             assert info[key] == float(getattr(outcome, key)[i])
@@ -407,11 +418,13 @@ def test_infos_carry_the_outcome_per_agent():
 
 def test_include_timings_adds_timings_only_when_asked():
     env = make(include_timings=True, action_type="discrete")
-    env.reset(seed=0)
+    _, reset_infos = env.reset(seed=0)
+    assert all(info["mechanism_seconds"] == MISSING for info in reset_infos.values())
     _, _, _, _, infos = env.step({"agent_0": 4, "agent_1": 4})
     for info in infos.values():
-        assert isinstance(info["timings"], dict) and info["timings"]
-        assert all(isinstance(v, float) and v >= 0 for v in info["timings"].values())
+        assert set(info) == {*BASE_KEYS, "mechanism_seconds"}
+        assert isinstance(info["mechanism_seconds"], float) and info["mechanism_seconds"] > 0
+        assert info["mechanism_seconds"] == env.last_outcome.timings["total_s"]
     assert env.last_outcome.multipliers.tolist() == [[1.0, 1.0], [1.0, 1.0]]
 
 
@@ -420,7 +433,8 @@ def test_per_term_report_reaches_the_mechanism():
     env.reset(seed=0)
     _, _, _, _, infos = env.step(actions_for(env, [(10.0, 0.1), (1.0, 1.0)]))
     assert infos["agent_0"]["multiplier"] == pytest.approx((10.0, 0.1), rel=1e-6)
-    assert infos["agent_1"]["multiplier"] == (1.0, 1.0)
+    assert infos["agent_1"]["multiplier"].tolist() == [1.0, 1.0]
+    assert infos["agent_0"]["multiplier"].shape == (2,) and infos["agent_0"]["multiplier"].dtype == np.float64
     np.testing.assert_allclose(env.last_outcome.multipliers, [[10.0, 0.1], [1.0, 1.0]], rtol=1e-6)
 
 
@@ -452,7 +466,7 @@ def test_gain_reward_is_zero_when_truthful():
     env.reset(seed=0)
     _, rewards, _, _, infos = env.step(actions_for(env, (1.0, 1.0)))
     assert rewards == {"agent_0": 0.0, "agent_1": 0.0}
-    assert all(info["utility"] is not None and info["utility"] < 0 for info in infos.values())
+    assert all(info["status_code"] == OK and info["utility"] < 0 for info in infos.values())
     assert env.outcomes.misses == 1, "truthful agents need no counterfactual run"
     # one misreporter: only it has a gain; the truthful agent's gain is zero
     _, rewards, _, _, infos = env.step(actions_for(env, (100.0, 1.0)))
@@ -489,8 +503,9 @@ def test_failed_mechanism_gives_failure_utility(reward_mode):
     assert [rewards[a] for a in env.possible_agents] == pytest.approx(expected.tolist(), rel=1e-12)
     assert all(np.isfinite(r) for r in rewards.values())
     for agent, info in infos.items():
-        assert info["status"] == "final_infeasible" and info["safe"] is False
-        assert info["utility"] is None and info["transfer"] is None  # NaN never leaks into infos
+        assert info["status_code"] == FINAL_INFEASIBLE and info["safe"] is False
+        assert info["utility"] == info["transfer"] == MISSING  # NaN never leaks into infos
+        assert np.isnan(env.last_outcome.utility).all()  # the outcome keeps its NaN
         assert info["reward"] == rewards[agent]
         assert info["cumulative_transfer"] == 0.0  # a failed round charges nothing
         assert observations[agent][-2] == 0.0
@@ -613,5 +628,5 @@ def test_montecarlo_rounds_use_the_drawn_scenarios():
     np.testing.assert_array_equal(obs0["agent_0"][:16], first.agents[0].Q.ravel())
     np.testing.assert_array_equal(observations["agent_0"][:16], second.agents[0].Q.ravel())
     assert not any(terminations.values())
-    assert infos["agent_0"]["status"] == "ok"
+    assert infos["agent_0"]["status_code"] == OK and env.run_info().status == "ok"
     assert rewards["agent_0"] == infos["agent_0"]["utility"]

@@ -9,6 +9,7 @@ import pytest
 from pettingzoo.test import parallel_api_test
 
 import aam_vcg_env
+import planners
 
 
 @pytest.mark.parametrize("action_type", ["continuous", "discrete"])
@@ -36,7 +37,7 @@ def test_no_report_gains_in_the_environment_under_p6():
             actions = {a: truthful for a in env.possible_agents}
             actions[agent] = k
             _, rewards, _, _, infos = env.step(actions)
-            assert infos[agent]["status"] == "ok"
+            assert infos[agent]["status_code"] == planners.status_code("ok")
             scale = abs(infos[agent]["utility"] - rewards[agent]) or 1.0  # |u_i(truth)|
             worst = max(worst, rewards[agent] / scale)
     assert worst <= 1e-6, worst

@@ -1,4 +1,4 @@
-"""``aam_vcg_env/SingleReport-v0``: the single-agent Gymnasium wrapper (one learner, fixed opponents).
+"""``aam_vcg_env/SingleReport-v1``: the single-agent Gymnasium wrapper (one learner, fixed opponents).
 
 Every test runs the fast ``compact`` scenario.
 """
@@ -17,6 +17,7 @@ from gymnasium.utils.env_checker import data_equivalence
 import aam_vcg_env
 import planners
 from aam_vcg_env import SingleReportEnv
+from aam_vcg_env.infos import BASE_KEYS, NOT_RUN
 
 COMPACT = {"scenario": "compact", "n_agents": 2}
 #: the one warning class allowed: the documented unbounded (-inf, inf) observation Box
@@ -43,18 +44,25 @@ def make(**kwargs) -> SingleReportEnv:
     return SingleReportEnv(**{**COMPACT, **kwargs})
 
 
-def test_registered_in_gymnasium():
-    assert aam_vcg_env.SINGLE_REPORT_ID == "aam_vcg_env/SingleReport-v0"
-    assert "aam_vcg_env/SingleReport-v0" in gymnasium.registry
-    env = gymnasium.make("aam_vcg_env/SingleReport-v0", **COMPACT, learner=1)
+@pytest.mark.parametrize("single_id", ["aam_vcg_env/SingleReport-v1", "aam_vcg_env/SingleReport-v0"])
+def test_registered_in_gymnasium(single_id):
+    """``SingleReport-v1`` and its documented alias ``SingleReport-v0`` make the same env."""
+    assert aam_vcg_env.SINGLE_REPORT_ID == "aam_vcg_env/SingleReport-v1"
+    assert aam_vcg_env.ID_ALIASES["aam_vcg_env/SingleReport-v0"] == aam_vcg_env.SINGLE_REPORT_ID
+    assert single_id in gymnasium.registry
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # Gymnasium notes that v0 is out of date: that is what an alias is
+        env = gymnasium.make(single_id, **COMPACT, learner=1)
     assert isinstance(env.unwrapped, SingleReportEnv)
     assert env.unwrapped.learner == 1 and env.unwrapped.parallel.n_agents == 2
+    _, info = env.reset(seed=0)
+    assert set(info) == {*BASE_KEYS, "learner"} and info["status_code"] == NOT_RUN
     env.close()
 
 
 @pytest.mark.parametrize("action_type", ["continuous", "discrete"])
 def test_gymnasium_env_checker(action_type):
-    env = gymnasium.make("aam_vcg_env/SingleReport-v0", **COMPACT, action_type=action_type).unwrapped
+    env = gymnasium.make("aam_vcg_env/SingleReport-v1", **COMPACT, action_type=action_type).unwrapped
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         gymnasium_check_env(env)
@@ -95,6 +103,8 @@ def test_episode_follows_the_parallel_env():
     _, _, terminated, truncated, info = env.step(env.codec.to_action(1.0))
     assert terminated and not truncated and info["round"] == 2
     assert observation[-2] == info["cumulative_transfer"] - info["transfer"]
+    assert set(info) == {*BASE_KEYS, "learner"} and info["status_code"] == planners.status_code("ok")
+    assert env.run_info() == env.parallel.run_info() and env.run_info().status == "ok"
 
 
 def test_random_learner_is_drawn_deterministically_per_seed():

@@ -95,7 +95,7 @@ def assert_failed_contract(outcome: planners.Outcome, status: planners.Status, t
 def assert_env_survives(config: dict, multipliers, status: planners.Status, problem: planners.Problem) -> None:
     """The environment steps through the failure (finite rewards: ``failure_utility * s_i``) round
     after round, shows the status in every info, and keeps running: a reset and another episode
-    work the same way. Without an allocation the infos hold no numbers (None); an ``unsafe`` run
+    work the same way. Without an allocation the infos hold no numbers (0.0, never NaN); an ``unsafe`` run
     keeps its numbers in the infos (to inspect) but is rewarded as a failure."""
     env = aam_vcg_env.parallel_env(**config, failure_utility=-7.0, rounds=2)
     expected = -7.0 * utility_scale(problem)
@@ -108,12 +108,12 @@ def assert_env_survives(config: dict, multipliers, status: planners.Status, prob
             assert [rewards[a] for a in env.possible_agents] == pytest.approx(expected.tolist(), rel=1e-12)
             assert all(np.isfinite(r) for r in rewards.values())
             for i, info in enumerate(infos.values()):
-                assert info["status"] == status.value and info["safe"] is False
+                assert info["status_code"] == planners.status_code(status) and info["safe"] is False
                 assert info["cumulative_transfer"] == 0.0  # a failed round charges nothing
                 if status is S.UNSAFE:
                     assert info["utility"] == env.last_outcome.utility[i] != info["reward"]
                 else:
-                    assert info["utility"] is None
+                    assert info["utility"] == 0.0  # no number: MISSING, never NaN
         assert all(terminations.values()) and env.agents == []
 
 
@@ -313,7 +313,8 @@ def test_pivot_failure_is_a_failure_reward_in_the_environment(no_order_retries):
         actions = {a: env.codec.to_action(m) for a, m in zip(env.agents, lam, strict=True)}
         _, rewards, _, _, infos = env.step(actions)
         assert env.last_outcome.status is S.PIVOT_FAILED
-        assert all(info["status"] == "pivot_failed" and info["safe"] is True for info in infos.values())
+        code = planners.status_code(S.PIVOT_FAILED)
+        assert all(info["status_code"] == code and info["safe"] is True for info in infos.values())
         got = [rewards[a] for a in env.possible_agents]
         if mode == "fallback":  # today's behaviour on request: the fallback pivot's utilities
             assert got == pytest.approx(env.last_outcome.utility.tolist(), rel=1e-12)
