@@ -7,7 +7,9 @@ Every test runs the fast ``compact`` scenario (a few mechanism runs each).
 
 from __future__ import annotations
 
+import re
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -28,6 +30,7 @@ from torchrl.envs.libs.pettingzoo import PettingZooWrapper
 env = PettingZooWrapper(env=aam_vcg_env.parallel_env(scenario="compact", n_agents=2, variant="P4"))
 """
 OK = planners.status_code("ok")
+DOC = Path(__file__).resolve().parents[2] / "docs" / "environment.md"
 
 
 def checked_rollout(make) -> tuple:
@@ -119,3 +122,15 @@ def test_the_aec_env():
     reward = rollout["next", "agent_1", "reward"][1].squeeze()
     assert reward == pytest.approx(rollout["next", "agent_1", "info", "utility"][1].item(), rel=1e-6)
     assert reward < 0
+
+
+def test_the_doc_example_runs(capsys):
+    """docs/environment.md's "Using it from TorchRL" example runs as written and prints."""
+    section = DOC.read_text().split("## Using it from TorchRL", 1)[1]
+    blocks = re.findall(r"```python\n(.*?)```", section, flags=re.S)
+    assert blocks
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=TESTED_VERSION_NOTE)
+        for k, block in enumerate(blocks):
+            exec(compile(block, f"docs/environment.md TorchRL block {k}", "exec"), {})
+    assert capsys.readouterr().out.strip()
