@@ -11,13 +11,14 @@ from planners.outcome import SCHEMA, Outcome, check_outcome_identities
 from planners.problem import AgentSpec, Dynamics, Obstacle, Problem, as_report_multipliers
 from planners.safety import SafetyReport, check_safety
 from planners.serialization import problem_from_dict, problem_to_dict
-from planners.status import Status
+from planners.status import STATUS_CODES, Status, status_code
 from planners.variants import VARIANT_SPECS, VARIANTS, VariantSpec
 
 __all__ = [
     "VARIANTS",
     "VARIANT_SPECS",
     "SCHEMA",
+    "STATUS_CODES",
     "AgentSpec",
     "Dynamics",
     "MechanismOptions",
@@ -36,4 +37,5 @@ __all__ = [
     "problem_from_dict",
     "problem_to_dict",
     "run",
+    "status_code",
 ]
