@@ -12,9 +12,11 @@ class ValidationError(ValueError):
         super().__init__(f"{field}: {reason}")
 
 
-def finite_number(value, field: str, *, minimum: float | None = None, strict: bool = False) -> float:
-    """``float(value)`` if it is a real finite number (``> minimum`` if strict, else ``>=``); else a
-    :class:`ValidationError` naming ``field``."""
+def finite_number(
+    value, field: str, *, minimum: float | None = None, strict: bool = False, maximum: float | None = None
+) -> float:
+    """``float(value)`` if it is a real finite number (``> minimum`` if strict, else ``>=``; and
+    ``<= maximum``); else a :class:`ValidationError` naming ``field``."""
     if isinstance(value, bool) or not isinstance(value, (int, float)) and not hasattr(value, "__float__"):
         raise ValidationError(field, f"must be a number, got {value!r}")
     try:
@@ -28,4 +30,6 @@ def finite_number(value, field: str, *, minimum: float | None = None, strict: bo
     if minimum is not None and (number <= minimum if strict else number < minimum):
         relation = ">" if strict else ">="
         raise ValidationError(field, f"must be {relation} {minimum:g}, got {value!r}")
+    if maximum is not None and number > maximum:
+        raise ValidationError(field, f"must be <= {maximum:g}, got {value!r}")
     return number

@@ -1,7 +1,11 @@
 """Problem data: agents, airspace and dynamics as frozen, validated dataclasses.
 
 Every field is checked when the object is built, so a bad scenario fails early with a
-:class:`ValidationError` naming the field (``agents[2].goal``) and the reason.
+:class:`ValidationError` naming the field (``agents[2].goal``) and the reason. Every number has a
+finite range (below), checked before any arithmetic on it.
+
+Over 350 lines: the problem's data and all of its validation (ranges, shapes, weights, the pairwise
+and memory checks) are one unit; split, each check would import the dataclasses back.
 """
 
 from __future__ import annotations
@@ -15,6 +19,22 @@ from planners.errors import ValidationError, finite_number
 
 STATE_DIM = 4  # x = [px, py, vx, vy]
 CONTROL_DIM = 2  # u = [ax, ay]
+
+# -- the ranges of the numeric fields --------------------------------------------------------------------
+# Wide for landing coordination (the paper's case: positions within 60 m, r = 0.3 m, v_max = 10.5 m/s,
+# u_max = 22.5 m/s^2, dt = 0.1 s) and far enough from double precision's limits that nothing derived
+# from them (squared distances, the cost bound, the reach v_max T dt) can overflow. A number outside
+# its range is a ValidationError naming the field, checked before any arithmetic on it.
+#: m: the largest ``|x|`` or ``|y|`` of a start, a goal or an obstacle centre, and the largest obstacle radius
+POSITION_LIMIT = 1e6
+#: m/s: the largest ``v_max`` (and so the largest start speed, which must not exceed ``v_max``)
+SPEED_LIMIT = 1e3
+#: m/s^2: the largest ``u_max``
+ACCELERATION_LIMIT = 1e3
+#: s: the smallest and the largest sampling period ``dt``
+DT_RANGE = (1e-3, 60.0)
+#: m: the largest agent radius ``r`` and separation margin ``delta``
+LENGTH_LIMIT = 1e3
 #: largest admissible bound on one agent's (true or reported) cost: double precision overflows at
 #: 1.8e308, and Stage 1 sums the costs of all agents, so weights (times multipliers) whose cost
 #: could exceed this are refused up front instead of turning into inf / NaN inside a solver
@@ -54,6 +74,15 @@ def _frozen_array(value, name: str, shape: tuple[int, ...]) -> np.ndarray:
         raise ValidationError(name, "contains NaN or infinite entries")
     arr.setflags(write=False)
     return arr
+
+
+def _check_position(point: np.ndarray, name: str) -> None:
+    """``|x|, |y| <= POSITION_LIMIT`` (m) for the position part of ``point``."""
+    if np.any(np.abs(point[:2]) > POSITION_LIMIT):
+        raise ValidationError(
+            name,
+            f"position {point[:2].tolist()} outside |x|, |y| <= {POSITION_LIMIT:g} m (planners.problem.POSITION_LIMIT)",
+        )
 
 
 def cost_bound(agent: AgentSpec, dynamics: Dynamics, horizon: int) -> float:
@@ -111,8 +140,11 @@ class Dynamics:
     u_max: float = 22.5
 
     def __post_init__(self) -> None:
-        for name in ("dt", "v_max", "u_max"):
-            object.__setattr__(self, name, finite_number(getattr(self, name), name, minimum=0.0, strict=True))
+        low, high = DT_RANGE
+        object.__setattr__(self, "dt", finite_number(self.dt, "dt", minimum=low, maximum=high))
+        for name, limit in (("v_max", SPEED_LIMIT), ("u_max", ACCELERATION_LIMIT)):
+            number = finite_number(getattr(self, name), name, minimum=0.0, strict=True, maximum=limit)
+            object.__setattr__(self, name, number)
 
     @property
     def A(self) -> np.ndarray:
@@ -134,7 +166,9 @@ class Obstacle:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "center", _frozen_array(self.center, "obstacle.center", (2,)))
-        object.__setattr__(self, "radius", finite_number(self.radius, "obstacle.radius", minimum=0.0, strict=True))
+        _check_position(self.center, "obstacle.center")
+        radius = finite_number(self.radius, "obstacle.radius", minimum=0.0, strict=True, maximum=POSITION_LIMIT)
+        object.__setattr__(self, "radius", radius)
 
 
 @dataclass(frozen=True, eq=False)
@@ -161,6 +195,14 @@ class AgentSpec:
         object.__setattr__(self, "Q", _frozen_array(self.Q, "Q", (STATE_DIM, STATE_DIM)))
         object.__setattr__(self, "Qf", _frozen_array(self.Qf, "Qf", (STATE_DIM, STATE_DIM)))
         object.__setattr__(self, "R", _frozen_array(self.R, "R", (CONTROL_DIM, CONTROL_DIM)))
+        for name in ("x0", "goal"):
+            _check_position(getattr(self, name), name)
+        if np.any(np.abs(self.x0[2:]) > SPEED_LIMIT):
+            raise ValidationError(
+                "x0",
+                f"start velocity {self.x0[2:].tolist()} outside |vx|, |vy| <= {SPEED_LIMIT:g} m/s "
+                "(planners.problem.SPEED_LIMIT)",
+            )
         for name in ("Q", "Qf", "R"):
             _check_psd(getattr(self, name), name)
         if self.reference is not None:
@@ -208,12 +250,14 @@ class Problem:
         object.__setattr__(self, "obstacles", tuple(self.obstacles))
         if len(self.agents) < 1:
             raise ValidationError("agents", "at least one agent is required")
-        object.__setattr__(self, "radius", finite_number(self.radius, "radius", minimum=0.0, strict=True))
-        margin = finite_number(self.separation_margin, "separation_margin", minimum=0.0)
+        radius = finite_number(self.radius, "radius", minimum=0.0, strict=True, maximum=LENGTH_LIMIT)
+        object.__setattr__(self, "radius", radius)
+        margin = finite_number(self.separation_margin, "separation_margin", minimum=0.0, maximum=LENGTH_LIMIT)
         object.__setattr__(self, "separation_margin", margin)
         if self.horizon_steps is not None:
             latest = max(getattr(a, "landing_step", 0) for a in self.agents)
-            if not isinstance(self.horizon_steps, (int, np.integer)) or self.horizon_steps < latest:
+            steps = self.horizon_steps
+            if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < latest:
                 raise ValidationError(
                     "horizon_steps",
                     f"must be an integer >= the latest landing step {latest}, got {self.horizon_steps!r}",

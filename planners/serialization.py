@@ -1,7 +1,13 @@
-"""Problems to and from plain dictionaries (the ``scenario`` block of the outcome JSON)."""
+"""Problems to and from plain dictionaries (the ``scenario`` block of the outcome JSON).
+
+A key :func:`problem_from_dict` does not know (a misspelt ``vmax`` for ``v_max``) is an error naming
+the key and the nearest known one, not a default silently used instead; ``allow_unknown_keys=True``
+reads a dictionary that carries extra data of its own.
+"""
 
 from __future__ import annotations
 
+import difflib
 import hashlib
 import json
 import math
@@ -12,6 +18,26 @@ import numpy as np
 
 from planners.errors import ValidationError
 from planners.problem import AgentSpec, Dynamics, Obstacle, Problem
+
+#: the keys of a scenario mapping, of each of its agents, of an agent's P6 reference and of each obstacle
+SCENARIO_KEYS = ("name", "dt", "radius", "v_max", "u_max", "separation_margin", "obstacles", "agents", "horizon_steps")
+AGENT_KEYS = ("x0", "goal", "landing_step", "Q", "Qf", "R", "reference")
+REFERENCE_KEYS = ("Q", "Qf", "R")
+OBSTACLE_KEYS = ("center", "radius")
+
+
+def _check_keys(data, known: tuple[str, ...], where: str) -> None:
+    """Refuse a key of the mapping ``data`` that is not in ``known``, naming it and the nearest known key."""
+    if not isinstance(data, Mapping):
+        return  # the caller's own check names what was expected
+    for key in data:
+        if key in known:
+            continue
+        name = str(key)
+        lowered = {k.lower(): k for k in known}
+        close = difflib.get_close_matches(name.lower(), list(lowered), n=1)
+        hint = f"did you mean {lowered[close[0]]!r}?" if close else f"expected one of {', '.join(known)}"
+        raise ValidationError(f"{where}{name}", f"unknown key; {hint}")
 
 
 def scenario_digest(problem: Problem, **extra: Any) -> str:
@@ -94,13 +120,21 @@ def _matrix(value, name: str) -> np.ndarray:
     return arr
 
 
-def problem_from_dict(data: Mapping[str, Any]) -> Problem:
-    """Rebuild a :class:`Problem`; errors name the field (``agents[1].Q``)."""
+def problem_from_dict(data: Mapping[str, Any], allow_unknown_keys: bool = False) -> Problem:
+    """Rebuild a :class:`Problem`; errors name the field (``agents[1].Q``). A key that is not one of
+    :data:`SCENARIO_KEYS` (or, in an agent, :data:`AGENT_KEYS`; in its reference,
+    :data:`REFERENCE_KEYS`; in an obstacle, :data:`OBSTACLE_KEYS`) is an error naming it and the
+    nearest known key, unless ``allow_unknown_keys``."""
     if not isinstance(data, Mapping):
         raise ValidationError("scenario", f"expected a mapping, got {type(data).__name__}")
+    check_keys = (lambda *args: None) if allow_unknown_keys else _check_keys
+    check_keys(data, SCENARIO_KEYS, "")
     agents = []
     for i, spec in enumerate(_sequence(_field(data, "agents", ""), "agents")):
         where = f"agents[{i}]."
+        check_keys(spec, AGENT_KEYS, where)
+        if isinstance(spec, Mapping):
+            check_keys(spec.get("reference"), REFERENCE_KEYS, f"{where}reference.")
         try:
             agents.append(
                 AgentSpec(
@@ -119,6 +153,7 @@ def problem_from_dict(data: Mapping[str, Any]) -> Problem:
             raise ValidationError(f"agents[{i}].{exc.field}", exc.reason) from None
     obstacles = []
     for j, obs in enumerate(_sequence(data.get("obstacles", []), "obstacles")):
+        check_keys(obs, OBSTACLE_KEYS, f"obstacles[{j}].")
         try:
             obstacles.append(
                 Obstacle(

@@ -17,8 +17,10 @@ def is_scenario_file(name: str | Path) -> bool:
     return Path(name).suffix.lower() in SUFFIXES
 
 
-def load(path: str | Path) -> Problem:
-    """Read a scenario file (JSON or YAML); an outcome JSON also works (its ``scenario`` block)."""
+def load(path: str | Path, allow_unknown_keys: bool = False) -> Problem:
+    """Read a scenario file (JSON or YAML); an outcome JSON also works (its ``scenario`` block). An
+    unknown key is an error naming it and the nearest known one, unless ``allow_unknown_keys``
+    (:func:`planners.problem_from_dict`)."""
     path = Path(path)
     if not path.is_file():
         raise ValidationError("scenario", f"file not found: {path}")
@@ -46,7 +48,7 @@ def load(path: str | Path) -> Problem:
     if isinstance(data, dict) and isinstance(data.get("scenario"), dict):
         data = data["scenario"]  # an outcome JSON: its scenario block
     try:
-        return problem_from_dict(data)
+        return problem_from_dict(data, allow_unknown_keys=allow_unknown_keys)
     except RecursionError:
         raise ValidationError("scenario", f"{path} is nested too deeply to be a scenario") from None
 

@@ -7,8 +7,8 @@ trajectory as ``ok``. No solver is mocked: each failure is produced by the solve
 | ``stage1_solver="ipopt", stage1_max_iter=2``               | ``stage1_failed``  |
 | two agents that must pass a tunnel single file, landing    | ``stage1_failed``  |
 |   too tight for the one behind (each alone is feasible)    |                    |
-| agents ``2e154`` m apart (squared distances overflow: NaN  | ``stage1_failed``  |
-|   / Inf inside the Stage-1 solvers)                        |                    |
+| NaN weights handed to the allocation pipeline (NaN inside  | ``stage1_failed``  |
+|   the Stage-1 solvers; ``planners.run`` refuses them)      |                    |
 | ``qp_max_iter=1`` (P4: Stage 2; P5: the joint QP)          | ``corridor_failed``|
 | ``bounded_mixing=False`` (the paper's ``mu in [0, 1]``)    | ``final_infeasible``|
 | a per-term misreport and a QP iteration limit the final    | ``execution_failed``|
@@ -62,14 +62,12 @@ def tight_tunnel(distance: float = 8.6, landing_step: int = 13) -> planners.Prob
     return planners.Problem(agents=agents, obstacles=walls, name="tight-tunnel")
 
 
-def far_apart(distance: float = 1e154) -> planners.Problem:
-    """Two agents ``2 distance`` m apart, each moving 1 m: valid input, but ``||p_i - p_j||^2``
-    overflows double precision inside Stage 1 (the only real route to NaN inside a solver left once
-    validation refuses weights and multipliers whose costs could overflow)."""
+def far_apart(distance: float) -> planners.Problem:
+    """Two agents ``2 distance`` m apart, each moving 1 m towards the other."""
     Q, R = np.eye(4), np.eye(2)
     agents = (
-        planners.AgentSpec(x0=[distance, 0, 0, 0], goal=[distance + 1, 0, 0, 0], landing_step=10, Q=Q, Qf=Q, R=R),
-        planners.AgentSpec(x0=[-distance, 0, 0, 0], goal=[-distance - 1, 0, 0, 0], landing_step=10, Q=Q, Qf=Q, R=R),
+        planners.AgentSpec(x0=[distance, 0, 0, 0], goal=[distance - 1, 0, 0, 0], landing_step=10, Q=Q, Qf=Q, R=R),
+        planners.AgentSpec(x0=[-distance, 0, 0, 0], goal=[-distance + 1, 0, 0, 0], landing_step=10, Q=Q, Qf=Q, R=R),
     )
     return planners.Problem(agents=agents, name="far-apart")
 
@@ -154,34 +152,42 @@ def test_infeasible_stage1_in_the_environment():
     assert_env_survives({"scenario": problem}, (1.0, 1.0), S.STAGE1_FAILED, problem)
 
 
-OVERFLOW = pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")  # the point of these tests
-
-
-@OVERFLOW
 @pytest.mark.parametrize("solver", ["ipopt", "scp"])
-def test_nan_inside_the_stage1_solver(tmp_path, solver):
-    """Overflowing squared distances put Inf / NaN into the NLP's constraint values (IPOPT:
-    ``Invalid_Number_Detected``; the SCP QP fails and its IPOPT fallback too): a status, not a number."""
-    outcome = planners.run(far_apart(), [1.0, 1.0], "P4", stage1_solver=solver)
-    assert_failed_contract(outcome, S.STAGE1_FAILED, tmp_path)
-    assert "Invalid_Number_Detected" in outcome.message
+def test_nan_inside_the_stage1_solver(solver):
+    """NaN inside the Stage-1 solvers (IPOPT: ``Invalid_Number_Detected``; the SCP QP fails and its IPOPT
+    fallback too) is a status, not a number. No valid input reaches it any more (every field has a
+    range, :func:`test_positions_beyond_the_range_are_refused_before_any_solver`), so the NaN is
+    handed to the allocation pipeline itself, where the real solvers meet it."""
+    from planners.allocation import allocate
+
+    nan_q = np.diag([np.nan, 1.0, 1.0, 1.0])
+    weights = [(nan_q, nan_q, np.eye(2)), tuple(getattr(COMPACT2.agents[1], name) for name in ("Q", "Qf", "R"))]
+    options = planners.MechanismOptions(stage1_solver=solver).for_variant("P4")
+    allocation = allocate(COMPACT2, weights, "P4", options, planners.SolverCache())
+    assert allocation.status is S.STAGE1_FAILED and "Invalid_Number_Detected" in allocation.message
+    assert allocation.trajectories is None and np.all(np.isnan(allocation.reported_cost))
+    if solver == "scp":
+        assert allocation.records[0].return_status.startswith("ipopt after scp (qp_failed")
 
 
-@OVERFLOW
-def test_nan_route_in_the_environment():
-    problem = far_apart()
-    assert_env_survives({"scenario": problem}, (1.0, 1.0), S.STAGE1_FAILED, problem)
+@pytest.mark.parametrize("distance", [1e6 + 1, 1e153, 1e154, 1e308])
+def test_positions_beyond_the_range_are_refused_before_any_solver(distance):
+    """Positions far enough apart for squared distances to overflow (1e154 m) once reached NaN inside
+    the solvers, and 1e308 m overflowed in the validation itself; every position now has a range
+    (``planners.problem.POSITION_LIMIT``, 1e6 m), checked before any arithmetic."""
+    with pytest.raises(planners.ValidationError) as info:
+        far_apart(distance)
+    assert info.value.field == "x0" and "POSITION_LIMIT" in info.value.reason
 
 
-@OVERFLOW
-@pytest.mark.parametrize("distance", [1e153, 1e154])
-@pytest.mark.parametrize(("variant", "solver"), [("P2", "scp"), ("P2", "ipopt"), ("P4", "scp")])
-def test_garbage_at_the_edge_of_precision_is_never_ok(distance, variant, solver):
-    """At 1e153 m the solvers run out of precision (an SCP "converges" to trajectories at 1e137 m/s):
-    whatever they return, the independent check keeps it from being reported as ok."""
-    outcome = planners.run(far_apart(distance), [1.0, 1.0], variant, stage1_solver=solver)
-    assert not outcome.ok and not outcome.safe
-    assert outcome.status in FAILED + (S.UNSAFE,)
+@pytest.mark.parametrize("variant", ["P2", "P4"])
+def test_the_edge_of_the_position_range_still_solves(variant):
+    """At the edge of the range (agents 2e6 m apart) the solvers keep their precision: ok and safe,
+    and the two Stage-1 solvers agree on the social valuation."""
+    outcomes = [planners.run(far_apart(1e6 - 1), [1.0, 1.0], variant, stage1_solver=s) for s in ("scp", "ipopt")]
+    for outcome in outcomes:
+        assert outcome.ok and outcome.safe, outcome.message
+    assert outcomes[0].social_valuation == pytest.approx(outcomes[1].social_valuation, rel=1e-4)
 
 
 # -- corridor_failed ---------------------------------------------------------------------------------------

@@ -399,3 +399,130 @@ def test_non_numeric_tie_break_names_field():
     with pytest.raises(planners.ValidationError) as excinfo:
         planners.run(scenarios.get("paper-nominal"), [1, 1, 1], "P4", tie_break="tiny")
     assert_field(excinfo, "tie_break")
+
+
+# -- every number has a range, checked before any arithmetic ------------------------------------------
+#: the ends of each range, accepted, and a number just beyond (or far beyond) it, refused
+DYNAMICS_EDGES = {"dt": (1e-3, 60.0), "v_max": (1e-9, 1e3), "u_max": (1e-9, 1e3)}
+DYNAMICS_BEYOND = [("dt", 9e-4), ("dt", 61.0), ("v_max", 1.0001e3), ("v_max", 1e308), ("u_max", 1e308)]
+PROBLEM_EDGES = {"radius": (1e-9, 1e3), "separation_margin": (0.0, 1e3)}
+PROBLEM_BEYOND = [("radius", 1e308), ("radius", 1001.0), ("separation_margin", 2e3)]
+
+
+@pytest.mark.parametrize("name", sorted(DYNAMICS_EDGES))
+def test_dynamics_at_the_ends_of_their_ranges_are_accepted(name):
+    for value in DYNAMICS_EDGES[name]:
+        assert getattr(planners.Dynamics(**{name: value}), name) == value
+
+
+@pytest.mark.parametrize(("name", "value"), DYNAMICS_BEYOND)
+def test_dynamics_beyond_their_ranges_name_the_field(name, value):
+    with pytest.raises(planners.ValidationError) as excinfo:
+        planners.Dynamics(**{name: value})
+    assert_field(excinfo, name)
+    assert "must be" in excinfo.value.reason
+
+
+@pytest.mark.parametrize("name", sorted(PROBLEM_EDGES))
+def test_problem_scalars_at_the_ends_of_their_ranges_are_accepted(name):
+    agents = (make_agent([0, 0], [10, 0], 30),)
+    for value in PROBLEM_EDGES[name]:
+        assert getattr(planners.Problem(agents=agents, **{name: value}), name) == value
+
+
+@pytest.mark.parametrize(("name", "value"), PROBLEM_BEYOND)
+def test_problem_scalars_beyond_their_ranges_name_the_field(name, value):
+    with pytest.raises(planners.ValidationError) as excinfo:
+        planners.Problem(agents=(make_agent([0, 0], [10, 0], 30),), **{name: value})
+    assert_field(excinfo, name)
+
+
+@pytest.mark.parametrize("name", ["x0", "goal"])
+@pytest.mark.parametrize("value", [1e6 + 1.0, -1e308, 1.7976931348623157e308])
+def test_positions_beyond_the_range_name_the_field(name, value):
+    """Beyond ``POSITION_LIMIT`` (1e6 m) a start or goal is refused before any arithmetic: 1e308 once
+    overflowed in the cost bound (``OverflowError`` out of ``Problem``)."""
+    points = {"x0": [0.0, 0.0, 0.0, 0.0], "goal": [1.0, 0.0, 0.0, 0.0]}
+    points[name] = [0.0, value, 0.0, 0.0]
+    with pytest.raises(planners.ValidationError) as excinfo:
+        planners.AgentSpec(landing_step=30, Q=np.eye(4), Qf=np.eye(4), R=np.eye(2), **points)
+    assert_field(excinfo, name)
+    assert "POSITION_LIMIT" in excinfo.value.reason
+
+
+def test_positions_at_the_edge_of_the_range_are_accepted():
+    limit = planners.problem.POSITION_LIMIT
+    agent = make_agent([limit, -limit], [limit - 10.0, -limit], 30)
+    assert planners.Problem(agents=(agent,)).agents[0].x0[0] == limit
+
+
+def test_start_velocity_beyond_the_range_names_x0():
+    with pytest.raises(planners.ValidationError) as excinfo:
+        planners.AgentSpec([0, 0, 1e300, 0], [1, 0, 0, 0], 30, np.eye(4), np.eye(4), np.eye(2))
+    assert_field(excinfo, "x0")
+    assert "SPEED_LIMIT" in excinfo.value.reason
+
+
+@pytest.mark.parametrize(("center", "radius", "field"), [((2e6, 0.0), 1.0, "center"), ((0.0, 0.0), 1e7, "radius")])
+def test_obstacles_beyond_the_range_name_the_field(center, radius, field):
+    data = nominal_dict()
+    data["obstacles"][0] = {"center": list(center), "radius": radius}
+    with pytest.raises(planners.ValidationError) as excinfo:
+        planners.problem_from_dict(data)
+    assert_field(excinfo, f"obstacles[0].{field}")
+
+
+def test_a_boolean_horizon_is_refused():
+    with pytest.raises(planners.ValidationError) as excinfo:
+        planners.Problem(agents=(make_agent([0, 0], [1, 0], 1),), horizon_steps=True)
+    assert_field(excinfo, "horizon_steps")
+
+
+# -- unknown keys ---------------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("where", "wrong", "field", "nearest"),
+    [
+        ((), "vmax", "vmax", "v_max"),
+        ((), "separation_margn", "separation_margn", "separation_margin"),
+        ((), "horizon_stepz", "horizon_stepz", "horizon_steps"),
+        ((), "DT", "DT", "dt"),
+        (("agents", 2), "qf", "agents[2].qf", "Qf"),
+        (("agents", 0), "refrence", "agents[0].refrence", "reference"),
+        (("obstacles", 1), "radious", "obstacles[1].radious", "radius"),
+    ],
+)
+def test_an_unknown_key_names_itself_and_the_nearest_known_one(where, wrong, field, nearest):
+    data = nominal_dict()
+    target = data
+    for key in where:
+        target = target[key]
+    target[wrong] = 1.0
+    with pytest.raises(planners.ValidationError) as excinfo:
+        planners.problem_from_dict(data)
+    assert_field(excinfo, field)
+    assert excinfo.value.reason == f"unknown key; did you mean {nearest!r}?"
+
+
+def test_an_unknown_key_of_a_reference_is_named_too():
+    data = nominal_dict()
+    data["agents"][1]["reference"] = {"Q": [1, 1, 1, 1], "R": [1, 1], "Rf": [1, 1]}
+    with pytest.raises(planners.ValidationError) as excinfo:
+        planners.problem_from_dict(data)
+    assert_field(excinfo, "agents[1].reference.Rf")
+
+
+def test_a_key_with_nothing_near_lists_the_known_keys():
+    data = {**nominal_dict(), "wind": [3.0, 0.0]}
+    with pytest.raises(planners.ValidationError) as excinfo:
+        planners.problem_from_dict(data)
+    assert_field(excinfo, "wind")
+    assert excinfo.value.reason.startswith("unknown key; expected one of name, dt, radius, v_max")
+
+
+def test_unknown_keys_can_be_allowed_explicitly():
+    """A dictionary with data of its own beside the scenario's (the documented option), read as if the
+    extra keys were not there."""
+    data = nominal_dict()
+    extended = {**data, "comment": "made by hand", "agents": [{**a, "label": i} for i, a in enumerate(data["agents"])]}
+    problem = planners.problem_from_dict(extended, allow_unknown_keys=True)
+    assert planners.problem_to_dict(problem) == planners.problem_to_dict(planners.problem_from_dict(data))
