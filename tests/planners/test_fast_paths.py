@@ -83,7 +83,9 @@ def test_scp_matches_ipopt_on_the_nominal_case():
     cache = planners.SolverCache()
     ipopt = solve_stage1(problem, weights, cache, solver="ipopt")
     scp = solve_stage1(problem, weights, cache, solver="scp")
-    assert scp.record.return_status == "converged"
+    # SCP itself converged (no IPOPT fallback); whether a fine QP of the way was retried coarse is a
+    # matter of the CPU's floating point (it says so in the status: "converged (1 fine QPs ...)")
+    assert scp.record.success and scp.record.return_status.startswith("converged"), scp.record
     stage1_feasible(problem, scp)
     assert abs(scp.objective - ipopt.objective) <= 1e-3 * abs(ipopt.objective)
 

@@ -1,9 +1,13 @@
 """The retries of the corridor and joint QPs (planners.allocation.with_fallbacks): PIQP with the
-regularization floor 1e-8, PIQP with the equality rows condensed in its KKT matrix, then IPOPT."""
+regularization floor 1e-8, PIQP with the equality rows condensed in its KKT matrix, then IPOPT.
+
+The rule on stand-in solves first; then in the real pipeline, where each retry is made necessary on
+purpose (the attempts before it are built with a 2-iteration limit, so they really stall on every
+machine), not by waiting for a QP that happens to stall on one CPU."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pytest
@@ -81,41 +85,102 @@ def test_explicit_retries_and_the_ipopt_backend():
     assert calls == ["ipopt"] and not result.record.success and QP_RETRIES["ipopt"] == ()
 
 
-def test_the_stalled_stage2_qp_of_scaling_five_solves_with_the_floor():
-    """The case the floor is for: beside a x100 report on paper-scaling N = 5, PIQP at its default
-    floor stalls to the iteration limit on the misreporter's Stage-2 QP; the retry solves it."""
+# -- the retries in the real pipeline, each produced on purpose -------------------------------------------
+#: the iteration limit that makes a PIQP solve of these QPs stall for certain (they need 10-30)
+STALL = 2
+#: the corridor QPs of a P1 run: Stage 2, the final re-solve and the execution
+CORRIDOR_STAGES = ("stage2", "final", "execution")
+
+
+class StallingCache(planners.SolverCache):
+    """A solver cache whose corridor and joint QPs of the ``stalled`` backends are built with an
+    iteration limit of :data:`STALL`: those solves really run (PIQP or IPOPT) and really stop at
+    their limit, and the pipeline's retries take over. The other backends keep the run's limit."""
+
+    def __init__(self, stalled: tuple[str, ...]) -> None:
+        super().__init__()
+        self.stalled = frozenset(stalled)
+
+    def corridor(self, shape):
+        return super().corridor(replace(shape, max_iter=STALL) if shape.backend in self.stalled else shape)
+
+    def joint(self, shape):
+        return super().joint(replace(shape, max_iter=STALL) if shape.backend in self.stalled else shape)
+
+
+@pytest.fixture(scope="module")
+def unretried():
+    """compact(2) with the nominal misreport under P1 and P5, every QP solved by PIQP at its first attempt."""
+    from planners import scenarios
+
+    problem = scenarios.get("compact", n_agents=2)
+    runs = {v: planners.run(problem, [1.0, 100.0], v, cache=planners.SolverCache()) for v in ("P1", "P5")}
+    for outcome in runs.values():
+        assert outcome.ok and not any(" after " in r.return_status for r in outcome.solver_records)
+    return problem, runs
+
+
+def assert_same_allocation(outcome, reference) -> None:
+    """Another backend solved the same convex QPs: the same run to the QP tolerance."""
+    assert outcome.ok and outcome.safe, outcome.message
+    np.testing.assert_allclose(outcome.reported_cost, reference.reported_cost, rtol=1e-6)
+    np.testing.assert_allclose(outcome.true_cost, reference.true_cost, rtol=1e-6)
+    # where the cost is flat along a contact the positions are only weakly set: 1.5 mm here
+    assert np.abs(outcome.states[..., :2] - reference.states[..., :2]).max() < 1e-2  # m
+    assert outcome.central_calls == reference.central_calls
+
+
+@pytest.mark.parametrize(
+    ("stalled", "solved_by"),
+    [
+        (("piqp",), PIQP_FLOOR),
+        (("piqp", PIQP_FLOOR), PIQP_CONDENSED),
+        (("piqp", PIQP_FLOOR, PIQP_CONDENSED), "ipopt"),
+    ],
+    ids=["floor", "condensed", "ipopt"],
+)
+def test_a_stalled_corridor_qp_is_solved_by_the_next_retry(unretried, stalled, solved_by):
+    """Every corridor QP of a run (Stage 2, final re-solve, execution) stalls to its iteration limit
+    with the ``stalled`` PIQP settings; the first retry not stalled solves each of them, its record
+    names every attempt, and the run is the unretried one to the QP tolerance."""
+    problem, runs = unretried
+    outcome = planners.run(problem, [1.0, 100.0], "P1", cache=StallingCache(stalled))
+    attempts = " after ".join(f"{b} (max iterations reached)" for b in reversed(stalled))
+    records = [r for r in outcome.solver_records if r.stage in CORRIDOR_STAGES]
+    assert {r.stage for r in records} == set(CORRIDOR_STAGES)
+    for record in records:
+        assert record.return_status.startswith(f"{solved_by} after {attempts}: "), record
+        assert record.success
+    assert_same_allocation(outcome, runs["P1"])
+
+
+def test_a_stalled_joint_qp_falls_back_to_ipopt(unretried):
+    """P5's joint QP has PIQP's floor from the start, so a stalled one goes to IPOPT directly."""
+    problem, runs = unretried
+    outcome = planners.run(problem, [1.0, 100.0], "P5", cache=StallingCache(("piqp",)))
+    joint = [r for r in outcome.solver_records if r.stage == "joint"]
+    assert joint and all(r.return_status.startswith("ipopt after piqp (max iterations reached): ") for r in joint)
+    assert_same_allocation(outcome, runs["P5"])
+
+
+def test_every_retry_stalled_is_corridor_failed(unretried):
+    """With IPOPT stalled too, the retries run out: the documented status, not an exception."""
+    problem, _ = unretried
+    outcome = planners.run(problem, [1.0, 100.0], "P1", cache=StallingCache(("piqp", *QP_RETRIES["piqp"])))
+    assert outcome.status is planners.Status.CORRIDOR_FAILED
+    assert "ipopt after piqp_condensed (max iterations reached) after piqp_floor" in outcome.message
+
+
+def test_the_bench_cases_that_stalled_end_without_ipopt():
+    """Where the retries were found: beside a x100 report on paper-scaling N = 5, PIQP at its default
+    floor stalled to the iteration limit on the misreporter's Stage-2 QP on the machine of the
+    measurement (an Intel Xeon with AVX-512; a CPU without AVX-512 solves it at the first attempt).
+    Whichever attempt solves it, no corridor QP of the run needs IPOPT."""
     from aam_vcg_env.studies.bench import bench_multipliers, bench_problem
 
-    problem = bench_problem(5)
-    outcome = planners.run(problem, bench_multipliers(5), "P1")
+    outcome = planners.run(bench_problem(5), bench_multipliers(5), "P1")
     assert outcome.ok, outcome.message
     stage2 = [r for r in outcome.solver_records if r.stage == "stage2"]
-    retried = [r for r in stage2 if "after" in r.return_status]
-    assert [r.return_status.split(":")[0] for r in retried] == [f"{PIQP_FLOOR} after piqp (max iterations reached)"]
-    assert retried[0].success and all(r.success for r in stage2)
+    assert len(stage2) == 5 and all(r.success for r in stage2)
     assert not any(r.return_status.startswith("ipopt") for r in outcome.solver_records)
     assert np.isfinite(outcome.social_valuation)
-
-
-def test_the_qp_neither_floor_solves_solves_with_the_condensed_kkt():
-    """A case the condensed KKT is for: paper-scaling N = 10 without agent 1 (a leave-one-out run of
-    the bench), the x100 misreporter's Stage-2 QP stalls to the iteration limit at both
-    regularization floors; the condensed KKT solves it, so no corridor QP of the allocation falls
-    back to IPOPT."""
-    from aam_vcg_env.studies.bench import bench_multipliers, bench_problem
-    from planners.problem import as_report_multipliers, reported_weights
-    from planners.transfers import leave_one_out
-
-    problem = bench_problem(10)
-    lam = as_report_multipliers(bench_multipliers(10), 10)
-    weights = [reported_weights(a, lam[i]) for i, a in enumerate(problem.agents)]
-    options = planners.MechanismOptions().for_variant("P4")
-    allocation = leave_one_out(problem, weights, 1, "P4", options, planners.SolverCache())
-    assert allocation.ok, allocation.message
-    stage2 = [r for r in allocation.records if r.stage == "stage2"]
-    retried = [r for r in stage2 if "after" in r.return_status]
-    assert [r.return_status.split(":")[0] for r in retried] == [
-        f"{PIQP_CONDENSED} after {PIQP_FLOOR} (max iterations reached) after piqp (max iterations reached)"
-    ]
-    assert all(r.success for r in stage2)
-    assert not any(r.return_status.startswith("ipopt") for r in allocation.records)

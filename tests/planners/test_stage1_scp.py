@@ -9,6 +9,7 @@ import pytest
 import planners
 from planners import scenarios
 from planners.initial_guess import initial_guess
+from planners.piqp_qp import PiqpQP
 from planners.problem import reported_weights
 from planners.results import TrajectorySet
 from planners.safety import pairwise_min_distance
@@ -73,15 +74,74 @@ def test_screened_rows_give_the_unscreened_solution(inter_sample):
     assert abs(tight - full) <= 1e-6 * abs(full), (tight, full)
 
 
-def test_a_fine_step_retried_coarse_keeps_its_rows():
-    """Monte Carlo draw 31 with its x100 misreport: in one leave-one-out Stage 1 a fine QP stalls and is
-    retried coarse. The retried step kept no rows, and the KKT test of the next line then raised a
-    TypeError out of planners.run (found by the full-size Monte Carlo); now the run is ok. The stall
-    is one of the sampled rows (the paper's sampled-only safety, the default when it was found); the
-    inter-sample SCP of this draw does not reach it, so the regression pins the sampled semantics."""
-    problem, liar = scenarios.montecarlo_case(31)
-    multipliers = [1.0] * problem.n_agents
-    multipliers[liar] = 100.0
-    outcome = planners.run(problem, multipliers, "P4", inter_sample_safety=False)
+class FailsFirstSolve:
+    """One of :class:`CentralSCP`'s PIQP solvers whose first solve after each ``reset()`` (one per
+    Stage 1) runs PIQP with a 1-iteration limit: a real PIQP failure ("max_iter_reached"), on every
+    machine. Every other solve is the solver's own."""
+
+    def __init__(self, qp: PiqpQP) -> None:
+        self.qp, self.armed = qp, True
+        self.stalled = PiqpQP(qp.eps, max_iter=1, reg_lower_limit=qp.reg_lower_limit, kkt=qp.kkt)
+        self.failed = 0
+
+    def reset(self) -> None:
+        self.qp.reset()
+        self.stalled.reset()
+        self.armed = True
+
+    def solve(self, *args, **kwargs):
+        if self.armed:
+            self.armed, self.failed = False, self.failed + 1
+            solution = self.stalled.solve(*args, **kwargs)
+            assert not solution.solved, "one PIQP iteration solved the QP: the failure did not happen"
+            return solution
+        return self.qp.solve(*args, **kwargs)
+
+
+def with_stalling_fine_qp(scp: CentralSCP) -> CentralSCP:
+    scp._fine_qp = FailsFirstSolve(scp._fine_qp)
+    return scp
+
+
+class StallingFineCache(planners.SolverCache):
+    """A solver cache whose SCP Stage 1 solvers stall on their first fine QP of every Stage 1."""
+
+    def central_scp(self, shape):
+        if shape not in self._central_scp:
+            self._central_scp[shape] = with_stalling_fine_qp(CentralSCP(shape))
+        return self._central_scp[shape]
+
+
+def test_a_fine_step_retried_coarse_keeps_its_rows(compact2):
+    """A fine QP that fails is retried coarse and the SCP goes on: it converges on a later plain fine
+    step, at the point the unstalled SCP reaches. (A retried step that kept no rows once raised a
+    TypeError out of planners.run through the KKT test, found by the full-size Monte Carlo where one
+    fine QP happened to stall on one machine; the retried step keeps its rows and the KKT test is
+    not run on it.) The failure is made here: the first fine QP stops after one PIQP iteration."""
+    problem, weights, shape = compact2
+    guess = TrajectorySet(*initial_guess(problem))
+    plain = CentralSCP(shape).solve(problem, weights, guess)
+    scp = with_stalling_fine_qp(CentralSCP(shape))
+    result = scp.solve(problem, weights, guess)
+    assert scp._fine_qp.failed == 1
+    assert plain.record.success, plain.record
+    assert result.record.success and result.record.return_status == "converged (1 fine QPs retried coarse)"
+    assert result.objective == pytest.approx(plain.objective, rel=1e-6)
+
+
+def test_a_run_whose_stage1_retries_a_fine_step_is_ok(compact_run):
+    """The whole mechanism with every Stage 1 (the allocation's and each leave-one-out run's) stalling
+    on its first fine QP: ok, each Stage 1 says so, and the numbers are the unstalled run's to the
+    SCP's own tolerance."""
+    reference = compact_run("P4")
+    cache = StallingFineCache()
+    outcome = planners.run(reference.problem, [1.0, 100.0], "P4", cache=cache)
     assert outcome.status is planners.Status.OK, outcome.message
-    assert any("retried coarse" in r.return_status for r in outcome.solver_records if r.stage == "stage1")
+    stage1 = [r for r in outcome.solver_records if r.stage == "stage1"]
+    assert len(stage1) == 1 + outcome.n_agents
+    assert all(r.return_status == "converged (1 fine QPs retried coarse)" for r in stage1), stage1
+    # the SCP stops at a relative cost change of 1e-7 along flat directions, so another path to the
+    # same fixed point ends within about 1e-6 of V (1.4e-6 here; as far as two machines differ)
+    scale = abs(reference.social_valuation)
+    assert abs(outcome.social_valuation - reference.social_valuation) <= 1e-5 * scale
+    np.testing.assert_allclose(outcome.transfer, reference.transfer, atol=1e-5 * scale)
