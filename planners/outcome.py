@@ -3,12 +3,23 @@
 JSON identities, checkable from the file alone (:func:`check_outcome_identities`):
 costs recomputed from ``executed`` and ``scenario`` agree with ``true_cost``;
 ``transfer_i = sum_{j != i} reported_cost_j - pivot_cost_i``; ``utility_i = -true_cost_i - transfer_i``.
+The file also records the software it was computed with (:func:`software_versions`), and
+:func:`outcome_differences` says how far two outcome files of one case differ (on two machines,
+or at two commits).
+
+Over 350 lines: the outcome, its file, the checks of one file and the comparison of two are one
+subject (the outcome file), kept together.
 """
 
 from __future__ import annotations
 
+import functools
 import json
+import platform
+import sys
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -121,6 +132,7 @@ class Outcome:
             "status": self.status.value,
             "message": self.message,
             "timings": dict(self.timings) if include_timings else {},
+            "versions": software_versions(),
         }
         if self.allocation.mixing is not None:
             out["mixing"] = _nested(self.allocation.mixing)
@@ -131,6 +143,35 @@ class Outcome:
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(self.to_dict(include_timings), indent=1, allow_nan=False))
         return path
+
+
+#: PIQP's compiled modules (its Python package loads one by the CPU's instruction set) and their names
+_PIQP_MODULES = {"piqp.piqp_python_avx512": "avx512", "piqp.piqp_python_avx2": "avx2", "piqp.piqp_python": "generic"}
+
+
+@functools.cache
+def software_versions() -> dict[str, Any]:
+    """The versions whose floating-point paths set the last digits of a run: Python, numpy, scipy,
+    CasADi and PIQP; the module PIQP loaded (``avx512``, ``avx2`` or ``generic``: it picks one by
+    the CPU); numpy's SIMD targets in use (``numpy.show_runtime()``'s ``found``); the machine type.
+    A version is None where the distribution is not installed."""
+    import casadi  # noqa: F401  (loaded by the solvers already: what they run with)
+    import piqp  # noqa: F401
+
+    out: dict[str, Any] = {"python": platform.python_version()}
+    for name in ("numpy", "scipy", "casadi", "piqp"):
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    out["piqp_instruction_set"] = next((isa for module, isa in _PIQP_MODULES.items() if module in sys.modules), None)
+    try:
+        from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+    except ImportError:  # numpy < 2: the same attributes under numpy.core
+        from numpy.core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+    out["numpy_simd"] = [feature for feature in __cpu_dispatch__ if __cpu_features__.get(feature)]
+    out["machine"] = platform.machine()
+    return out
 
 
 def _num(value) -> float | None:
@@ -281,3 +322,105 @@ def _pivot_sources(data: dict[str, Any], number: dict[str, np.ndarray], status: 
         if not abs(number["pivot_cost"][i] - others) <= rtol * scale:
             out.append(f"agents[{i}].pivot_cost {number['pivot_cost'][i]} != the fallback pivot {others}")
     return out
+
+
+# -- two outcome files of one case ----------------------------------------------------------------------------
+#: the outcome JSON fields two runs of one case share exactly on every machine: what was run, the
+#: status, the verdict, the counts and the choices (a different passing order is another local optimum)
+EXACT_FIELDS = (
+    "schema",
+    "variant",
+    "multipliers",
+    "status",
+    "safe",
+    "continuous_safety",
+    "central_calls",
+    "stage1_order",
+    "failed_pivots",
+)
+#: the per-agent numbers of :func:`outcome_differences`, each relative to ``|V|``
+AGENT_NUMBERS = ("true_cost", "reported_cost", "pivot_cost", "transfer", "utility")
+#: the safety margins of :func:`outcome_differences` (metres)
+MARGINS = ("min_separation", "min_obstacle_clearance", "min_separation_continuous", "min_obstacle_clearance_continuous")
+
+
+def _largest_difference(a, b) -> float:
+    """``max |a - b|`` over the entries of two nested lists (``null`` is NaN; NaN against NaN is 0,
+    NaN against a number or different shapes ``inf``)."""
+    x, y = np.atleast_1d(np.array(a, dtype=float)), np.atleast_1d(np.array(b, dtype=float))
+    if x.shape != y.shape:
+        return float("inf")
+    with np.errstate(invalid="ignore"):
+        diff = np.abs(x - y)
+    diff[np.isnan(x) & np.isnan(y)] = 0.0
+    diff[np.isnan(diff)] = np.inf
+    return float(diff.max(initial=0.0))
+
+
+def _numbers(value) -> list[float]:
+    """The numbers of a JSON value in document order (``null`` as NaN)."""
+    if isinstance(value, Mapping):
+        return [x for key in sorted(value) for x in _numbers(value[key])]
+    if isinstance(value, (list, tuple)):
+        return [x for item in value for x in _numbers(item)]
+    if value is None:
+        return [float("nan")]
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return [float(value)]
+    return []
+
+
+def outcome_differences(reference: Mapping[str, Any], other: Mapping[str, Any]) -> dict[str, Any]:
+    """How far ``other`` is from ``reference``, two outcome JSON dicts of one case.
+
+    - ``exact``: the fields of :data:`EXACT_FIELDS`, ``agents[].pivot_source`` and the scenario's
+      non-numeric data (name, counts) that differ (empty: none);
+    - ``scenario``: the largest difference of the scenario's numbers relative to ``max(1, |x|)``;
+    - ``valuation`` and each of :data:`AGENT_NUMBERS`: the largest absolute difference relative to
+      ``|V|``, the reference's social valuation (1 when it has none);
+    - ``position`` (m), ``velocity`` (m/s), ``control`` (m/s^2): of the executed trajectories;
+    - ``margin`` (m): the largest difference of :data:`MARGINS`;
+    - ``mixing``: the largest difference of the allocation's split ``mu``.
+
+    A number against a ``null`` (or arrays of different shapes) is ``inf``; ``null`` against
+    ``null`` is 0."""
+    exact = [name for name in EXACT_FIELDS if reference.get(name) != other.get(name)]
+    sources = [[agent.get("pivot_source") for agent in data.get("agents", [])] for data in (reference, other)]
+    if sources[0] != sources[1]:
+        exact.append("pivot_source")
+    scenario_a, scenario_b = reference.get("scenario", {}), other.get("scenario", {})
+    scenario = float("inf")
+    if _skeleton(scenario_a) != _skeleton(scenario_b):
+        exact.append("scenario")
+    else:
+        x, y = np.array(_numbers(scenario_a)), np.array(_numbers(scenario_b))
+        size = np.maximum(1.0, np.abs(x))  # each number relative to itself (1 below 1)
+        scenario = _largest_difference(x / size, y / size)
+    social = reference.get("social_valuation")
+    scale = abs(social) if social else 1.0
+    out: dict[str, Any] = {"exact": exact, "scenario": scenario}
+    out["valuation"] = _largest_difference(social, other.get("social_valuation")) / scale
+    for name in AGENT_NUMBERS:
+        values = [[agent.get(name) for agent in data.get("agents", [])] for data in (reference, other)]
+        out[name] = _largest_difference(*values) / scale
+    states = [np.array(data["executed"]["states"], dtype=float) for data in (reference, other)]
+    if states[0].shape == states[1].shape:
+        out["position"] = _largest_difference(states[0][..., :2], states[1][..., :2])
+        out["velocity"] = _largest_difference(states[0][..., 2:], states[1][..., 2:])
+    else:
+        out["position"] = out["velocity"] = float("inf")
+    out["control"] = _largest_difference(reference["executed"]["controls"], other["executed"]["controls"])
+    out["margin"] = max(_largest_difference(reference.get(name), other.get(name)) for name in MARGINS)
+    out["mixing"] = _largest_difference(reference.get("mixing"), other.get("mixing"))
+    return out
+
+
+def _skeleton(value) -> Any:
+    """A JSON value with every number replaced by 0: its structure and its non-numeric data."""
+    if isinstance(value, Mapping):
+        return {key: _skeleton(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_skeleton(item) for item in value]
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return 0
+    return value

@@ -28,6 +28,7 @@ from aam_vcg_env.studies.runner import StudyRunner
 from aam_vcg_env.studies.store import ResultStore
 from aam_vcg_env.studies.tables import write_json
 from aam_vcg_env.studies.tasks import Task, normalize_options
+from planners.outcome import software_versions
 
 
 def comma_numbers(text: str, field: str, expected: str = "numbers separated by commas") -> list[float]:
@@ -82,7 +83,9 @@ class StudyResult:
 def code_state() -> dict[str, Any]:
     """The code this process imported: where ``planners`` was loaded from, the commit of that
     checkout and whether it had local changes, taken when the study starts (worker processes
-    import the same tree). ``AAM_VCG_COMMIT`` names the commit of an exported tree without ``.git``."""
+    import the same tree), and the software the numbers' last digits depend on
+    (:func:`planners.outcome.software_versions`: Python, numpy, scipy, CasADi, PIQP and the module
+    PIQP loaded for this CPU). ``AAM_VCG_COMMIT`` names the commit of an exported tree without ``.git``."""
     root = Path(planners.__file__).resolve().parents[1]
     state: dict[str, Any] = {"git_commit": os.environ.get("AAM_VCG_COMMIT"), "git_dirty": None}
     try:
@@ -97,7 +100,7 @@ def code_state() -> dict[str, Any]:
             state = {"git_commit": out.stdout.strip(), "git_dirty": bool(dirty.stdout.strip())}
     except (OSError, subprocess.SubprocessError):
         pass
-    return {"code_path": str(root), **state}
+    return {"code_path": str(root), **state, "versions": software_versions()}
 
 
 class Study:

@@ -355,3 +355,19 @@ def test_pivot_failed_identities_use_the_fallback_pivot(status_outcome):
     for i in outcome.failed_pivots:
         assert outcome.pivot_cost[i] == pytest.approx(reported.sum() - reported[i], rel=1e-12)
         assert outcome.transfer[i] == pytest.approx(0.0, abs=1e-9 * reported.sum())
+
+
+def test_the_file_records_the_versions_it_was_made_with(compact_run, tmp_path):
+    """Beside the numbers, the software whose floating-point paths set their last digits: Python,
+    numpy, scipy, CasADi, PIQP, the compiled module PIQP loaded for this CPU and numpy's SIMD targets."""
+    import sys
+    from importlib import metadata
+
+    data = saved(compact_run("P4"), tmp_path)
+    versions = data["versions"]
+    assert versions["python"] == ".".join(map(str, sys.version_info[:3]))
+    for name in ("numpy", "scipy", "casadi", "piqp"):
+        assert versions[name] == metadata.version(name), name
+    module = {"avx512": "piqp.piqp_python_avx512", "avx2": "piqp.piqp_python_avx2", "generic": "piqp.piqp_python"}
+    assert module[versions["piqp_instruction_set"]] in sys.modules
+    assert isinstance(versions["numpy_simd"], list) and versions["machine"]

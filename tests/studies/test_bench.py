@@ -13,6 +13,7 @@ import pytest
 import planners
 from aam_vcg_env import cli
 from aam_vcg_env.studies.bench import PAPER_TABLE_I, report_json, run_benchmark, solve_counts
+from planners.outcome import software_versions
 from planners.results import SolveRecord
 
 ROW_KEYS = {
@@ -121,4 +122,5 @@ def test_repeats_zero_times_the_first_run(tmp_path):
     assert row["build_s"] is None and row["mechanism_s"] > 0 and row["status"] == "ok"
     # the checkout timed is named: the package's own tree, its commit when it is a git checkout
     assert report["code"]["code_path"] == str(Path(planners.__file__).resolve().parents[1])
-    assert set(report["code"]) == {"code_path", "git_commit", "git_dirty"}
+    assert set(report["code"]) == {"code_path", "git_commit", "git_dirty", "versions"}
+    assert report["code"]["versions"] == software_versions()

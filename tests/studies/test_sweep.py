@@ -14,6 +14,7 @@ from aam_vcg_env import cli
 from aam_vcg_env.studies.common import StudySettings
 from aam_vcg_env.studies.sweep import run_sweep
 from aam_vcg_env.studies.tables import TIDY_COLUMNS
+from planners.outcome import software_versions
 
 SWEEP = {"scenario": "compact", "n_agents": 2, "variants": ("P1", "P4"), "agent": 1, "multipliers": "LOGSPACE(-2,2,5)"}
 GRID = [0.01, 0.1, 1.0, 10.0, 100.0]
@@ -62,6 +63,8 @@ def test_sweep_tables_have_the_documented_columns(first_sweep, sweep_dir):
     pd.testing.assert_frame_equal(pd.read_parquet(sweep_dir / "sweep.parquet"), tidy)
     manifest = json.loads((sweep_dir / "study.json").read_text())
     assert manifest["study"] == "sweep" and manifest["tasks"] == {"total": 10, "computed": 10, "from_store": 0}
+    # the versions the numbers were made with, beside the commit
+    assert manifest["versions"] == software_versions() and {"numpy", "piqp", "casadi"} <= set(manifest["versions"])
 
 
 def test_sweep_row_reruns_alone(first_sweep):
