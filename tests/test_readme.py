@@ -6,6 +6,7 @@ import re
 from pathlib import Path
 
 import pytest
+import reference_outcomes as refs
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 
@@ -51,3 +52,38 @@ def test_the_test_command_runs_every_test():
     assert addopts is None or not re.search(r"(^|\s)-(m|k)\b", addopts.group(1))
     conftest = (README.parent / "tests" / "conftest.py").read_text()
     assert "pytest_collection_modifyitems" not in conftest
+
+
+def quoted_main_job() -> dict[str, float | str]:
+    """The main job's summary as the README quotes it (the block after "with no options")."""
+    text = README.read_text().split("`aam-vcg run` with no options (the Quick start's main job)", 1)[1]
+    block = re.search(r"```text\n(.*?)```", text, flags=re.S).group(1)
+
+    def numbers(label: str) -> list[float]:
+        line = re.search(rf"^{label}\s+(.*)$", block, flags=re.M).group(1)
+        return [float(x.replace(",", "")) for x in re.findall(r"-?[\d,]+\.\d+|-?\d+", line)]
+
+    return {
+        "social_valuation": numbers("social valuation")[0],
+        "min_separation": numbers("min separation")[0],
+        "min_separation_continuous": numbers("min separation")[1],
+        "min_obstacle_clearance": numbers("min obstacle clearance")[0],
+        "min_obstacle_clearance_continuous": numbers("min obstacle clearance")[1],
+        "central_calls": numbers("central calls")[0],
+        "safe": re.search(r"^safe\s+(\w+)", block, flags=re.M).group(1),
+    }
+
+
+def test_the_main_jobs_quoted_summary_holds_within_the_cross_machine_tolerance(nominal_run):
+    """The quoted summary is one machine's (the README says which); on any machine a fresh run of the
+    main job (paper-nominal, P4, agent 3 x100) agrees with it within the regression test's measured
+    tolerance of that case (and the printed rounding): the valuation relative to ``|V|``, the margins
+    in metres; the verdict and the central calls exactly."""
+    quoted, outcome = quoted_main_job(), nominal_run("P4")
+    limits = refs.load_tolerances()["cases"]["nominal-P4"]["limits"]
+    scale = abs(outcome.social_valuation)
+    assert abs(quoted["social_valuation"] - outcome.social_valuation) <= limits["valuation"] * scale + 0.05
+    margins = ("min_separation", "min_separation_continuous", "min_obstacle_clearance")
+    for name in (*margins, "min_obstacle_clearance_continuous"):
+        assert abs(quoted[name] - getattr(outcome, name)) <= limits["margin"] + 5e-5, name
+    assert quoted["safe"] == str(outcome.safe) == "True" and quoted["central_calls"] == outcome.central_calls

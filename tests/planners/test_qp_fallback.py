@@ -171,7 +171,7 @@ def test_every_retry_stalled_is_corridor_failed(unretried):
     assert "ipopt after piqp_condensed (max iterations reached) after piqp_floor" in outcome.message
 
 
-def test_the_bench_cases_that_stalled_end_without_ipopt():
+def test_the_bench_case_that_stalled_ends_without_ipopt():
     """Where the retries were found: beside a x100 report on paper-scaling N = 5, PIQP at its default
     floor stalled to the iteration limit on the misreporter's Stage-2 QP on the machine of the
     measurement (an Intel Xeon with AVX-512; a CPU without AVX-512 solves it at the first attempt).
