@@ -149,12 +149,17 @@ class Outcome:
 _PIQP_MODULES = {"piqp.piqp_python_avx512": "avx512", "piqp.piqp_python_avx2": "avx2", "piqp.piqp_python": "generic"}
 
 
-@functools.cache
 def software_versions() -> dict[str, Any]:
     """The versions whose floating-point paths set the last digits of a run: Python, numpy, scipy,
     CasADi and PIQP; the module PIQP loaded (``avx512``, ``avx2`` or ``generic``: it picks one by
     the CPU); numpy's SIMD targets in use (``numpy.show_runtime()``'s ``found``); the machine type.
-    A version is None where the distribution is not installed."""
+    A version is None where the distribution is not installed. (A new dict each call, read once
+    per process.)"""
+    return json.loads(_software_versions())
+
+
+@functools.cache
+def _software_versions() -> str:
     import casadi  # noqa: F401  (loaded by the solvers already: what they run with)
     import piqp  # noqa: F401
 
@@ -171,7 +176,7 @@ def software_versions() -> dict[str, Any]:
         from numpy.core._multiarray_umath import __cpu_dispatch__, __cpu_features__
     out["numpy_simd"] = [feature for feature in __cpu_dispatch__ if __cpu_features__.get(feature)]
     out["machine"] = platform.machine()
-    return out
+    return json.dumps(out)
 
 
 def _num(value) -> float | None:

@@ -86,13 +86,6 @@ bad_values = st.one_of(
 )
 
 
-def known_keys(data, path) -> set:
-    """The keys of the mapping the key path ``path`` ends in."""
-    for key in path[:-1]:
-        data = data[key]
-    return set(data)
-
-
 @st.composite
 def misspelt(draw, key: str) -> str:
     """``key`` with one typo: a letter dropped, doubled, swapped with the next, replaced or its case changed."""
@@ -114,12 +107,10 @@ def misspelling(draw) -> tuple[dict, str]:
     """The base scenario with one key misspelt (never into another known key of its mapping), and
     the field the error must name."""
     path = draw(st.sampled_from(KEY_PATHS))
-    siblings = known_keys(BASE, path)
+    siblings = set(_at(BASE, path[:-1]))  # the keys of the mapping the key is in
     wrong = draw(misspelt(path[-1]).filter(lambda k: k not in siblings))
     data = copy.deepcopy(BASE)
-    target = data
-    for key in path[:-1]:
-        target = target[key]
+    target = _at(data, path[:-1])
     target[wrong] = target.pop(path[-1])
     where = "".join(f"[{key}]" if isinstance(key, int) else f".{key}" for key in path[:-1]).lstrip(".")
     return data, f"{where}.{wrong}" if where else wrong
