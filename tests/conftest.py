@@ -31,11 +31,11 @@ import pytest
 import planners
 from planners import scenarios
 
-#: Monte Carlo seeds run under P4 (one of them, 0, needs the IPOPT fallback of Stage 1)
+#: Monte Carlo seeds run under P4 (seed 0 once needed the IPOPT fallback of Stage 1; its SCP converges now)
 DEFAULT_MC_SEEDS = (0, 1)
-#: Monte Carlo seeds of the slow sweep over every variant: seeds 0 and 3 are left out because their
-#: Stage 1 falls back to IPOPT, which makes each of their runs 20-40x as long (120-220 s per variant
-#: on the loaded 2-core machine, against 2-60 s for these); seed 0 stays under P4 above
+#: Monte Carlo seeds of the slow sweep over every variant: seeds 0 and 3 were left out when their
+#: Stage 1 fell back to IPOPT, which made each of their runs 20-40x as long (120-220 s per variant on
+#: the loaded 2-core machine); at 5369821 both converge with SCP (2-7 s per run); seed 0 stays under P4 above
 SLOW_MC_SEEDS = (1, 2, 4)
 
 # Hand-made weights for the small algebraic problems: light enough that the speed and control

@@ -20,7 +20,8 @@ It works by putting a stand-in for ``piqp.instruction_set`` (the flags PIQP read
         .venv/bin/python -m pytest -n 2
 
 The outcome JSON records the module PIQP loaded (``versions.piqp_instruction_set``), so a run shows
-the set-up it ran under. A measurement tool, not package code: nothing in ``planners`` imports it.
+the set-up it ran under. A measurement tool, not package code: nothing in ``planners`` imports it
+(and while this directory is on ``PYTHONPATH`` it stands in for any other ``sitecustomize``).
 """
 
 import os

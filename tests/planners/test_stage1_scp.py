@@ -107,9 +107,8 @@ class StallingFineCache(planners.SolverCache):
     """A solver cache whose SCP Stage 1 solvers stall on their first fine QP of every Stage 1."""
 
     def central_scp(self, shape):
-        if shape not in self._central_scp:
-            self._central_scp[shape] = with_stalling_fine_qp(CentralSCP(shape))
-        return self._central_scp[shape]
+        scp = super().central_scp(shape)
+        return scp if isinstance(scp._fine_qp, FailsFirstSolve) else with_stalling_fine_qp(scp)
 
 
 def test_a_fine_step_retried_coarse_keeps_its_rows(compact2):
