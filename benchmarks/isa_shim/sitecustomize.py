@@ -30,7 +30,21 @@ import types
 
 _FLAGS = {"avx2": {"avx2": True, "avx512f": False}, "generic": {"avx2": False, "avx512f": False}}
 _choice = os.environ.get("AAM_VCG_PIQP_ISA", "native")
+
+
+def _cpu_flags() -> set[str] | None:
+    """The CPU's flags (Linux), or None where they cannot be read."""
+    try:
+        with open("/proc/cpuinfo") as cpuinfo:
+            return next((set(line.split(":", 1)[1].split()) for line in cpuinfo if line.startswith("flags")), None)
+    except OSError:
+        return None
+
+
 if _choice in _FLAGS:
+    _flags = _cpu_flags()
+    if _choice == "avx2" and _flags is not None and "avx2" not in _flags:
+        raise SystemExit("AAM_VCG_PIQP_ISA=avx2: this CPU has no AVX2 (PIQP's AVX2 module would not run)")
     sys.modules["piqp.instruction_set"] = types.SimpleNamespace(**_FLAGS[_choice])
 elif _choice != "native":
     raise SystemExit(f"AAM_VCG_PIQP_ISA: expected one of native, avx2, generic; got {_choice!r}")
