@@ -19,7 +19,7 @@ from planners.variants import VARIANT_SPECS
 
 PivotMode = Literal["pipeline", "best"]
 LooGuess = Literal["cold", "allocation", "reference"]
-Stage1Solver = Literal["ipopt", "scp"]
+Stage1Solver = Literal["ipopt", "scp", "lifted"]
 
 PIVOT_MODES: tuple[str, ...] = get_args(PivotMode)
 LOO_GUESSES: tuple[str, ...] = get_args(LooGuess)
@@ -73,7 +73,10 @@ class MechanismOptions:
         tie_break: weight of the Stage-2 / P5 tie-break relative to the scaled cost.
         stage1_solver: ``"scp"`` (default: sequential convex QPs with tangent halfspaces,
             :mod:`planners.stage1.scp`; falls back to IPOPT from the same guess if a QP fails or
-            it does not settle) or ``"ipopt"`` (the NLP directly); measurements in docs/performance.md.
+            it does not settle), ``"lifted"`` (the SCP's coarse phase, then IPOPT on the lifted NLP
+            over the trajectories and one separating direction per item, to its KKT point,
+            :mod:`planners.stage1.fine`; the plain SCP when that fails) or ``"ipopt"`` (the NLP
+            directly); measurements in docs/performance.md.
         workers: processes for the leave-one-out pipelines (1: in this process). Each worker
             builds its own solvers once and keeps them; the numbers are identical. The workers are
             spawned (a script that asks for them needs the usual ``if __name__ == "__main__":``

@@ -28,6 +28,8 @@ class QPSolution:
     status: str  # PIQP's status name, "solved" when it solved
     iterations: int
     row_duals: np.ndarray  # multipliers of h_l <= Gx (>= 0)
+    equality_duals: np.ndarray | None = None  # PIQP's y of Ax = b (its Lagrangian has +y'(Ax - b))
+    bound_duals: np.ndarray | None = None  # z_bu - z_bl: the multipliers of x_l <= x <= x_u, signed
 
     @property
     def solved(self) -> bool:
@@ -99,4 +101,6 @@ class PiqpQP:
             result.info.run_time * 1e3,
         )
         name = "solved" if status == piqp.PIQP_SOLVED else str(status.name)
-        return QPSolution(np.array(result.x), name, int(result.info.iter), np.array(result.z_l))
+        bounds = np.array(result.z_bu) - np.array(result.z_bl)
+        x, rows, equalities = np.array(result.x), np.array(result.z_l), np.array(result.y)
+        return QPSolution(x, name, int(result.info.iter), rows, equalities, bounds)

@@ -124,6 +124,53 @@ class SCPSettings:
     extrapolation_max: float = 8.0
 
 
+# -- the lifted Stage-1 NLP (stage1_solver="lifted") ----------------------------------------------
+#: IPOPT on the lifted NLP (:mod:`planners.stage1.lifted`), warm-started at the SCP's coarse end:
+#: the start's multipliers kept (a small barrier and small pushes off the bounds) and the monotone
+#: barrier rule (measured on paper-scaling N = 5 with the x100 misreport: 122 iterations, against
+#: 147 cold and 157 with the adaptive rule from the same warm start); MUMPS as for the Stage-1 NLP.
+#: The tolerances are set per solve relative to the cost gradient (:class:`LiftedSettings`).
+LIFTED_IPOPT_OPTIONS: dict[str, Any] = {
+    "ipopt.print_level": 0,
+    "ipopt.sb": "yes",
+    "ipopt.mu_strategy": "monotone",
+    "ipopt.mu_init": 1e-8,
+    "ipopt.warm_start_init_point": "yes",
+    "ipopt.warm_start_bound_push": 1e-9,
+    "ipopt.warm_start_slack_bound_push": 1e-9,
+    "ipopt.warm_start_mult_bound_push": 1e-9,
+    "ipopt.constr_viol_tol": 1e-10,
+    "ipopt.mumps_permuting_scaling": 0,
+    "ipopt.mumps_scaling": 0,
+    "ipopt.mumps_pivot_order": 2,
+    "print_time": False,
+}
+
+
+@dataclass(frozen=True)
+class LiftedSettings:
+    """Settings of the lifted Stage 1 (:mod:`planners.stage1.fine`): the SCP's coarse phase, then IPOPT
+    on the lifted NLP over the screened items, with check-and-add over every item.
+
+    ``screen_margin`` (m): the lifted NLP carries the items with margin at most this at the coarse
+    end, and those of the coarse phase's last QP; ``add_margin`` (m): after a solve, the items left
+    out whose margin at the solution is at most this are added and IPOPT restarts from the solution,
+    at most ``max_restarts`` times; a solution is *certified* when every item's margin with its best
+    separating direction is at least ``-certify_tol`` (m). ``ipopt_tol``: IPOPT's dual and
+    complementarity tolerances relative to the largest cost gradient;
+    ``kkt_tol``: the scaled KKT residual (:func:`planners.stage1.lifted.kkt_residual`) a solution must
+    reach; ``max_iterations``: IPOPT's iteration limit per solve.
+    """
+
+    screen_margin: float = 1.0
+    add_margin: float = 0.1
+    max_restarts: int = 10
+    certify_tol: float = 1e-9
+    ipopt_tol: float = 1e-8
+    kkt_tol: float = 1e-6
+    max_iterations: int = 1000
+
+
 # -- QP profiles and their retry chains -------------------------------------------------------------
 QpBackend = Literal["piqp", "ipopt"]
 

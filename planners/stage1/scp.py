@@ -36,6 +36,10 @@ cost (:class:`planners.solvers.settings.SCPSettings`).
 
 The matrices are numeric (:mod:`planners.stage1.matrices`), the QPs solved by PIQP's own API
 (:mod:`planners.solvers.piqp_sparse`). One solve's data is a :class:`_Run`, its iterate a :class:`_State`.
+
+Over 350 lines: the loop, its named steps, the coarse-phase hook the lifted Stage 1 starts from
+(:mod:`planners.stage1.fine`) and the two small state classes are one algorithm; split, each part
+would import the others back.
 """
 
 from __future__ import annotations
@@ -71,6 +75,22 @@ class _Step:
     solves: int
     items: np.ndarray | None = None  # the items whose rows the last QP carried
     duals: np.ndarray | None = None  # their multipliers
+    solution: QPSolution | None = None  # the last QP's (with its equality and bound multipliers)
+
+
+@dataclass(frozen=True)
+class CoarseEnd:
+    """Where the coarse phase stopped (:meth:`CentralSCP.solve` with ``coarse_only``): the iterate
+    ``z``, the cost scale ``c`` of the QPs, the items its last QP carried, their multipliers, that
+    QP's solution (its equality and bound multipliers) and the QP data (``P`` as its upper triangle,
+    ``q``, ``D``, ``b``, ``lbz``, ``ubz``)."""
+
+    z: np.ndarray
+    scale: float
+    items: np.ndarray
+    duals: np.ndarray
+    solution: QPSolution
+    data: dict
 
 
 class CentralSCP:
@@ -88,6 +108,7 @@ class CentralSCP:
         # an extrapolated step is only a trial: one that PIQP cannot solve quickly is dropped
         self._trial_qp = PiqpQP(settings.fine_eps, **{**qp, "max_iter": SCP_TRIAL_MAX_ITER})
         self.qp_solves = 0  # QPs solved over the life of this solver (profiling)
+        self.coarse_end: CoarseEnd | None = None  # set by a solve with coarse_only
 
     def _qp(
         self, qp: PiqpQP, data: dict, G: sp.csc_matrix, lower: np.ndarray, penalty: float | None
@@ -125,7 +146,7 @@ class CentralSCP:
             margins = self.rows.margins(self.rows.relative(problem, z), directions, required)
             missing = (margins < -self.settings.add_tol) & ~active
             if not missing.any():
-                return _Step(z, slack, "", solves, items, sol.row_duals[: len(lower)])
+                return _Step(z, slack, "", solves, items, sol.row_duals[: len(lower)], sol)
             active |= missing
 
     def _stationarity(self, problem, data, step: _Step, directions, required) -> float:
@@ -153,8 +174,12 @@ class CentralSCP:
         problem: Problem,
         weights: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
         guess: TrajectorySet,
+        coarse_only: bool = False,
     ) -> Stage1Result:
         """Iterate QPs from ``guess`` until the cost and the step settle.
+
+        With ``coarse_only`` it stops where the fine phase would start (status ``coarse_finished``,
+        a success) and leaves that point in :attr:`coarse_end`.
 
         On success the converged iterate is returned. On failure (a QP fails, or the iteration
         limit) the *last feasible iterate* is returned (every separation row within
@@ -162,6 +187,7 @@ class CentralSCP:
         fallback started from it stays in the same basin."""
         for solver in (self._coarse_qp, self._fine_qp, self._elastic_qp, self._trial_qp):
             solver.reset()  # a solve never depends on the solves before it (a shared MechanismCache)
+        self.coarse_end = None
         run = _Run.build(self, problem, weights, guess)
         state = _State(run.z0, self._coarse_qp, self.settings.extrapolation, self.settings.elastic_penalty)
         started = time.perf_counter()
@@ -181,6 +207,10 @@ class CentralSCP:
                 continue
             if self._accepted_and_converged(run, state, step, directions, active, retried, iteration):
                 status, success = "converged", True
+                break
+            if coarse_only and state.qp is self._fine_qp:
+                self.coarse_end = CoarseEnd(state.z, run.scale, step.items, step.duals, step.solution, run.data)
+                status, success = "coarse_finished", True
                 break
         return self._result(run, state, status, success, iteration, time.perf_counter() - started)
 
@@ -223,7 +253,8 @@ class CentralSCP:
         retry = self._step(run.problem, run.data, directions, run.required, active, self._coarse_qp, None)
         failure = f"{step.failure}; coarse retry {retry.failure}" if retry.failure else ""
         state.coarse_retries += 1
-        return _Step(retry.z, retry.slack, failure, step.solves + retry.solves, retry.items, retry.duals), True
+        solves = step.solves + retry.solves
+        return _Step(retry.z, retry.slack, failure, solves, retry.items, retry.duals, retry.solution), True
 
     def _elastic_or_give_up(self, run: _Run, state: _State, step: _Step, directions, active, iteration: int):
         """After a failed QP: at a feasible iterate give up (the status), else take the elastic

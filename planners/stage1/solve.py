@@ -8,6 +8,7 @@ from planners.cache import MechanismCache
 from planners.options import MechanismOptions
 from planners.problem import Problem, Weights
 from planners.results import Stage1Result, TrajectorySet
+from planners.stage1.fine import CentralLifted
 from planners.stage1.initial_guess import initial_guess
 from planners.stage1.nlp import CentralNLP, CentralShape
 from planners.stage1.scp import CentralSCP
@@ -25,14 +26,16 @@ def solve_stage1(
     It reads ``options.stage1_solver``, ``options.inter_sample_safety`` (the continuous-time
     separation rows) and ``options.stage1_max_iter`` (IPOPT's iteration limit). ``"scp"`` tries the
     sequential convex solver first and falls back to IPOPT from SCP's last feasible iterate when it
-    fails (the record then says ``ipopt after scp: ...``).
+    fails (the record then says ``ipopt after scp: ...``); ``"lifted"`` runs the SCP's coarse phase
+    and then IPOPT on the lifted NLP (:mod:`planners.stage1.fine`), with the same fallback.
     """
     dims = (problem.n_agents, problem.horizon, len(problem.obstacles), problem.dynamics.dt)
     inter_sample = options.inter_sample_safety
     shape = CentralShape(*dims, inter_sample=inter_sample, max_iter=options.stage1_max_iter)
     start = guess if guess is not None else TrajectorySet(*initial_guess(problem))
-    if options.stage1_solver == "scp":
-        result = cache.solver(CentralSCP, CentralShape(*dims, inter_sample=inter_sample)).solve(problem, weights, start)
+    if options.stage1_solver in ("scp", "lifted"):
+        kind = CentralSCP if options.stage1_solver == "scp" else CentralLifted
+        result = cache.solver(kind, CentralShape(*dims, inter_sample=inter_sample)).solve(problem, weights, start)
         if result.record.success:
             return result
         # IPOPT starts where SCP stopped (its last feasible iterate, or the guess when it had

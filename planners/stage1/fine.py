@@ -1,0 +1,139 @@
+"""Stage 1 that converges: the SCP's coarse phase, then the lifted NLP (:mod:`planners.stage1.lifted`)
+solved by IPOPT, with check-and-add over every item.
+
+1. The coarse phase of :class:`planners.stage1.scp.CentralSCP` forms the passing order and stops
+   where its fine phase would start, at ``z^c`` with its last QP's multipliers.
+2. The items ``S``: those of that QP and those with margin at most ``screen_margin`` at ``z^c``.
+   The start: ``n_k`` the best separating direction of ``Q_k(z^c)``
+   (:func:`planners.geometry.bezier.separating_direction`), ``lambda_km`` the QP's multipliers,
+   ``sigma_k = 1/2 sum_m lambda_km n_k'Q_k^m`` (the resultant's length, so the start balances the
+   forces along ``n_k`` as well as the QP's multipliers allow) and the QP's dynamics multipliers.
+3. IPOPT on the lifted NLP of ``S`` from that start. Then every item is checked at the solution with
+   its best separating direction: items outside ``S`` with margin at most ``add_margin`` are added
+   and IPOPT restarts from the solution (the new items at zero multipliers). An item outside ``S``
+   with a positive margin is certified by that direction with zero multipliers, so the last
+   solution is a KKT point of the lifted NLP over *all* items.
+
+Departure from a hand-written interior-point method: IPOPT with MUMPS *is* a primal-dual interior
+point method with inertia correction on a sparse symmetric indefinite LDL' factorization; the
+lifted NLP is written as a CasADi ``MX`` graph of a few sparse products, so building it costs
+little at any item count. When IPOPT fails, or the solution is not certified or its scaled KKT
+residual is above ``kkt_tol``, the plain SCP runs from the guess instead (the record says so).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from planners.problem import Problem
+from planners.results import SolveRecord, Stage1Result, TrajectorySet
+from planners.solvers.settings import LiftedSettings
+from planners.stage1.lifted import LiftedNLP, LiftedPoint, kkt_residual, solve_lifted_ipopt
+from planners.stage1.nlp import CentralShape, total_cost
+from planners.stage1.scp import CentralSCP, CoarseEnd
+
+
+@dataclass(frozen=True)
+class FineReport:
+    """What the lifted phase did: IPOPT iterations and solves, the items of the last solve, the scaled
+    KKT residual and the least margin over every item at the end, IPOPT's last status, seconds
+    (``build`` of the IPOPT graphs, ``solve`` inside IPOPT)."""
+
+    iterations: int
+    solves: int
+    items: int
+    kkt: float
+    margin: float
+    status: str
+    build_seconds: float
+    solve_seconds: float
+
+
+class CentralLifted:
+    """Stage 1 = the SCP's coarse phase + IPOPT on the lifted NLP, for one :class:`CentralShape`."""
+
+    def __init__(self, shape: CentralShape, settings: LiftedSettings | None = None) -> None:
+        self.shape = shape
+        self.settings = settings or LiftedSettings()
+        self.scp = CentralSCP(shape)
+        self.rows, self.layout = self.scp.rows, self.scp.layout
+        self.last_report: FineReport | None = None
+
+    def start(self, problem: Problem, end: CoarseEnd, required: np.ndarray) -> tuple[np.ndarray, LiftedPoint]:
+        """The items ``S`` and the warm start at the coarse end (module docstring, step 2)."""
+        relative = self.rows.relative(problem, end.z)
+        directions = self.rows.directions(relative)
+        active = self.rows.margins(relative, directions, required) <= self.settings.screen_margin
+        active[end.items] = True
+        items = np.flatnonzero(active)
+        M = self.rows.rows_per_item
+        lam = np.zeros((self.rows.size, M))
+        lam[end.items] = np.maximum(end.duals.reshape(-1, M), 0.0)
+        lam = lam[items]
+        n = directions[items]
+        sigma = 0.5 * np.maximum(np.sum(lam * np.einsum("kmc,kc->km", relative[items], n), axis=1), 0.0)
+        y = None if end.solution.equality_duals is None else -end.solution.equality_duals
+        return items, LiftedPoint(end.z, n, lam, sigma, y)
+
+    def fine(self, problem: Problem, data: dict, end: CoarseEnd) -> tuple[LiftedPoint | None, FineReport]:
+        """The lifted phase from the coarse end, with check-and-add between IPOPT solves."""
+        settings, rows, M = self.settings, self.rows, self.rows.rows_per_item
+        required = rows.required(problem)
+        items, start = self.start(problem, end, required)
+        iterations = solves = 0
+        built = solved = 0.0
+        while True:
+            nlp = LiftedNLP.build(rows, problem, data, items, required)
+            solution = solve_lifted_ipopt(nlp, start, settings)
+            iterations, solves = iterations + solution.iterations, solves + 1
+            built, solved = built + solution.build_seconds, solved + solution.solve_seconds
+            point = solution.point
+            relative = rows.relative(problem, point.z)
+            directions = rows.directions(relative)
+            margins = rows.margins(relative, directions, required)
+            outside = np.ones(rows.size, dtype=bool)
+            outside[items] = False
+            added = outside & (margins <= settings.add_margin)
+            if not solution.success or not added.any() or solves > settings.max_restarts:
+                break
+            # restart from the solution with the new items (best directions, zero multipliers)
+            lam, sigma, n = np.zeros((rows.size, M)), np.zeros(rows.size), directions.copy()
+            lam[items], sigma[items], n[items] = point.lam, point.sigma, point.n
+            items = np.flatnonzero(~outside | added)
+            start = LiftedPoint(point.z, n[items], lam[items], sigma[items], point.y, point.w)
+        kkt = kkt_residual(nlp, point, settings) if solution.success else np.inf
+        status = solution.status if solution.success else f"ipopt {solution.status}"
+        report = FineReport(iterations, solves, len(items), kkt, float(margins.min()), status, built, solved)
+        certified = solution.success and report.margin >= -settings.certify_tol and kkt <= settings.kkt_tol
+        return (point if certified else None), report
+
+    def solve(self, problem: Problem, weights, guess: TrajectorySet) -> Stage1Result:
+        """Stage 1 from ``guess``: coarse SCP, lifted phase; the plain SCP when the lifted phase fails."""
+        started = time.perf_counter()
+        coarse = self.scp.solve(problem, weights, guess, coarse_only=True)
+        end = self.scp.coarse_end
+        if end is None:  # the coarse phase itself failed: its result says how
+            return coarse
+        point, report = self.fine(problem, end.data, end)
+        self.last_report = report
+        if point is None:
+            fallback = self.scp.solve(problem, weights, guess)
+            status = (
+                f"scp after lifted ({report.status}, KKT {report.kkt:.1e}, margin {report.margin:.1e}): "
+                f"{fallback.record.return_status}"
+            )
+            record = SolveRecord(
+                "stage1", fallback.record.success, status, fallback.record.iterations, time.perf_counter() - started
+            )
+            return Stage1Result(fallback.trajectories, fallback.objective, record)
+        trajectories = TrajectorySet(*self.layout.split(point.z))
+        status = (
+            f"converged ({coarse.record.iterations} coarse SCP iterations, {report.iterations} IPOPT iterations "
+            f"in {report.solves} solves, {report.items} items, KKT {report.kkt:.1e})"
+        )
+        iterations = coarse.record.iterations + report.iterations
+        record = SolveRecord("stage1", True, status, iterations, time.perf_counter() - started)
+        return Stage1Result(trajectories, float(total_cost(problem, weights, trajectories)), record)
