@@ -99,6 +99,8 @@ class SCPSettings:
     Screening: a QP carries the rows of items with margin ``<= screen_margin`` (m) at the
     iterate (``inf``: every row, the unscreened SCP); rows it left out that the solution violates
     by more than ``add_tol`` (m) are added and the QP re-solved. ``kkt`` is PIQP's KKT backend.
+    ``coarse_trust_region`` (m): a coarse QP keeps every position within this of the iterate, per
+    axis (``inf``: no trust region), so that a step cannot outrun the screen by far.
 
     Extrapolation (fine phase): the rows ``n'Q^m(z) >= d`` are an inner approximation for *any*
     unit directions ``n``, so a trial QP takes them from ``z^l + beta (z^l - z^{l-1})``; it is kept
@@ -122,6 +124,7 @@ class SCPSettings:
     extrapolation: float = 1.0
     kkt_tol: float = 1e-3
     extrapolation_max: float = 8.0
+    coarse_trust_region: float = float("inf")
 
 
 # -- the lifted Stage-1 NLP (stage1_solver="lifted") ----------------------------------------------
@@ -130,6 +133,11 @@ class SCPSettings:
 #: barrier rule (measured on paper-scaling N = 5 with the x100 misreport: 122 iterations, against
 #: 147 cold and 157 with the adaptive rule from the same warm start); MUMPS as for the Stage-1 NLP.
 #: The tolerances are set per solve relative to the cost gradient (:class:`LiftedSettings`).
+#: Tried and dropped, from the same warm start (iterations on that case: 122): the watchdog, more or
+#: no second-order corrections, recomputed equality multipliers, the affine corrector, filter
+#: resets, MUMPS's own scaling and orderings, small pivot tolerances (Solved_To_Acceptable_Level
+#: above the SCP), a scaled-up cost (835-2,095), a starting barrier of 1e-10 to 1e-3 (115-1,236,
+#: some in other local optima) and the directions as angles instead of norm-bounded vectors (153).
 LIFTED_IPOPT_OPTIONS: dict[str, Any] = {
     "ipopt.print_level": 0,
     "ipopt.sb": "yes",
@@ -144,6 +152,14 @@ LIFTED_IPOPT_OPTIONS: dict[str, Any] = {
     "ipopt.mumps_scaling": 0,
     "ipopt.mumps_pivot_order": 2,
     "print_time": False,
+}
+
+#: IPOPT on the lifted NLP started cold (IPOPT's own initial barrier, adaptive rule and multipliers),
+#: an option of :func:`planners.stage1.fine.lifted_reference`
+LIFTED_REFERENCE_OPTIONS: dict[str, Any] = {
+    "ipopt.warm_start_init_point": "no",
+    "ipopt.mu_strategy": "adaptive",
+    "ipopt.mu_init": 0.1,
 }
 
 
@@ -166,7 +182,7 @@ class LiftedSettings:
     add_margin: float = 0.1
     max_restarts: int = 10
     certify_tol: float = 1e-9
-    ipopt_tol: float = 1e-8
+    ipopt_tol: float = 1e-7
     kkt_tol: float = 1e-6
     max_iterations: int = 1000
 

@@ -30,8 +30,16 @@ import numpy as np
 
 from planners.problem import Problem
 from planners.results import SolveRecord, Stage1Result, TrajectorySet
-from planners.solvers.settings import LiftedSettings
-from planners.stage1.lifted import LiftedNLP, LiftedPoint, kkt_residual, solve_lifted_ipopt
+from planners.solvers.bounds import trajectory_bounds
+from planners.solvers.piqp_sparse import PiqpQP
+from planners.solvers.settings import (
+    PIQP_REGULARIZATION_FLOOR,
+    SCP_QP_MAX_ITER,
+    LiftedSettings,
+    SCPSettings,
+)
+from planners.stage1.lifted import LiftedNLP, LiftedPoint, LiftedSolution, kkt_residual, solve_lifted_ipopt
+from planners.stage1.matrices import cost_matrices, dynamics_matrix
 from planners.stage1.nlp import CentralShape, total_cost
 from planners.stage1.scp import CentralSCP, CoarseEnd
 
@@ -137,3 +145,44 @@ class CentralLifted:
         iterations = coarse.record.iterations + report.iterations
         record = SolveRecord("stage1", True, status, iterations, time.perf_counter() - started)
         return Stage1Result(trajectories, float(total_cost(problem, weights, trajectories)), record)
+
+
+def lifted_reference(
+    problem: Problem,
+    weights,
+    trajectories: TrajectorySet,
+    shape: CentralShape,
+    settings: LiftedSettings | None = None,
+    options: dict | None = None,
+) -> tuple[float, LiftedSolution]:
+    """IPOPT on the lifted NLP started at ``trajectories`` (the reference implementation).
+
+    The items are those with margin at most ``screen_margin`` there, the directions their best
+    separating ones, the multipliers those of the SCP's fine QP at that point (PIQP, not the lifted
+    phase's own); IPOPT is warm-started from them with the lifted phase's own IPOPT options, or with
+    ``options`` over them (``planners.solvers.settings.LIFTED_REFERENCE_OPTIONS``: a cold start).
+    Returns the objective ``sum_i J_i`` at IPOPT's end point and IPOPT's solution."""
+    settings = settings or LiftedSettings()
+    scp = CentralSCP(shape)
+    rows, layout = scp.rows, scp.layout
+    z = layout.pack(trajectories.states, trajectories.controls)
+    required = rows.required(problem)
+    relative = rows.relative(problem, z)
+    directions = rows.directions(relative)
+    items = np.flatnonzero(rows.margins(relative, directions, required) <= settings.screen_margin)
+    scale = 1.0 / max(total_cost(problem, weights, trajectories), 1.0)
+    lbz, ubz = trajectory_bounds(layout, problem.agents, problem.dynamics)
+    P, q = cost_matrices(layout, problem, weights, scale)
+    D = dynamics_matrix(layout, problem.dynamics)
+    data = {"P": P, "q": q, "D": D, "lbz": lbz, "ubz": ubz}
+    G, lower = rows.rows(problem, items, directions, required)
+    qp = PiqpQP(SCPSettings().fine_eps, SCP_QP_MAX_ITER, PIQP_REGULARIZATION_FLOOR, SCPSettings().kkt)
+    sol = qp.solve(P, q, D, np.zeros(D.shape[0]), G, lower, np.full(len(lower), np.inf), lbz, ubz)
+    M = rows.rows_per_item
+    lam = np.maximum(sol.row_duals[: len(lower)], 0.0).reshape(-1, M)
+    sigma = 0.5 * np.maximum(np.sum(lam * np.einsum("kmc,kc->km", relative[items], directions[items]), axis=1), 0.0)
+    y = None if sol.equality_duals is None else -sol.equality_duals
+    nlp = LiftedNLP.build(rows, problem, data, items, required)
+    solution = solve_lifted_ipopt(nlp, LiftedPoint(z, directions[items], lam, sigma, y), settings, options)
+    end = TrajectorySet(*layout.split(solution.point.z))
+    return float(total_cost(problem, weights, end)), solution

@@ -245,9 +245,11 @@ class CentralSCP:
         return False
 
     def _plain_step(self, run: _Run, state: _State, directions, active) -> tuple[_Step, bool]:
-        """The QP of the current phase at the iterate; a fine QP that stalls is taken coarse
-        (``True``: retried)."""
-        step = self._step(run.problem, run.data, directions, run.required, active, state.qp, None)
+        """The QP of the current phase at the iterate (a coarse one within the trust region, when set);
+        a fine QP that stalls is taken coarse (``True``: retried)."""
+        radius = self.settings.coarse_trust_region
+        data = run.within(state.z, radius) if state.qp is self._coarse_qp and np.isfinite(radius) else run.data
+        step = self._step(run.problem, data, directions, run.required, active, state.qp, None)
         if not (step.failure and state.qp is self._fine_qp):
             return step, False
         retry = self._step(run.problem, run.data, directions, run.required, active, self._coarse_qp, None)
@@ -349,6 +351,14 @@ class _Run:
         data = {"P": P, "q": q, "D": D, "b": np.zeros(D.shape[0]), "lbz": lbz, "ubz": ubz}
         positions = layout.state_index[..., :2].ravel()
         return cls(problem, weights, data, scp.rows.required(problem), scale, z0, layout, positions)
+
+    def within(self, z: np.ndarray, radius: float) -> dict:
+        """The QP data with every position held within ``radius`` (m, per axis) of its value in ``z``."""
+        lbz, ubz = self.data["lbz"].copy(), self.data["ubz"].copy()
+        p = self.positions
+        lbz[p] = np.maximum(lbz[p], z[p] - radius)
+        ubz[p] = np.minimum(ubz[p], z[p] + radius)
+        return {**self.data, "lbz": lbz, "ubz": np.maximum(ubz, lbz)}
 
     def objective(self, z: np.ndarray) -> float:
         """``scale * sum_i J_i(z)``."""
