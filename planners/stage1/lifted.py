@@ -164,8 +164,10 @@ def solve_lifted_ipopt(
     """IPOPT on ``nlp`` from ``start`` (its multipliers as IPOPT's warm start).
 
     IPOPT's tolerances are ``settings.ipopt_tol`` times the largest cost gradient at the start, so
-    that they are relative to the cost's scale; ``options`` overrides any IPOPT option (the tests
-    start IPOPT cold with them)."""
+    that they are relative to the cost's scale, and its "acceptable" ones (where it stops after a run
+    of iterations that do not reach the tolerances) ``settings.kkt_tol`` times it and
+    ``settings.certify_tol`` (m) for the rows: IPOPT's defaults assume a cost gradient of order one.
+    ``options`` overrides any IPOPT option (a cold reference start)."""
     settings = settings or LiftedSettings()
     K, M, nz, m_dyn = nlp.n_items, nlp.points_per_item, len(nlp.q), nlp.D.shape[0]
     scale = max(float(np.max(np.abs(nlp.gradient(start.z)))), _TINY)
@@ -174,6 +176,10 @@ def solve_lifted_ipopt(
         "ipopt.tol": settings.ipopt_tol * scale,
         "ipopt.dual_inf_tol": settings.ipopt_tol * scale,
         "ipopt.compl_inf_tol": settings.ipopt_tol * scale,
+        "ipopt.acceptable_tol": settings.kkt_tol * scale,
+        "ipopt.acceptable_dual_inf_tol": settings.kkt_tol * scale,
+        "ipopt.acceptable_compl_inf_tol": settings.kkt_tol * scale,
+        "ipopt.acceptable_constr_viol_tol": settings.certify_tol,
         "ipopt.max_iter": settings.max_iterations,
         **(options or {}),
     }
