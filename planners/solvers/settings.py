@@ -175,7 +175,8 @@ class LiftedSettings:
     separating direction is at least ``-certify_tol`` (m). ``ipopt_tol``: IPOPT's dual and
     complementarity tolerances relative to the largest cost gradient;
     ``kkt_tol``: the scaled KKT residual (:func:`planners.stage1.lifted.kkt_residual`) a solution must
-    reach; ``max_iterations``: IPOPT's iteration limit per solve.
+    reach; ``max_iterations``: IPOPT's iteration limit per solve; ``coarse_trust_region`` (m): the
+    coarse phase's :attr:`SCPSettings.coarse_trust_region`.
     """
 
     screen_margin: float = 1.0
@@ -185,6 +186,7 @@ class LiftedSettings:
     ipopt_tol: float = 1e-7
     kkt_tol: float = 1e-6
     max_iterations: int = 1000
+    coarse_trust_region: float = float("inf")
 
 
 # -- QP profiles and their retry chains -------------------------------------------------------------

@@ -66,7 +66,7 @@ class CentralLifted:
     def __init__(self, shape: CentralShape, settings: LiftedSettings | None = None) -> None:
         self.shape = shape
         self.settings = settings or LiftedSettings()
-        self.scp = CentralSCP(shape)
+        self.scp = CentralSCP(shape, SCPSettings(coarse_trust_region=self.settings.coarse_trust_region))
         self.rows, self.layout = self.scp.rows, self.scp.layout
         self.last_report: FineReport | None = None
 
