@@ -25,7 +25,7 @@ misreports x100 as in the paper's nominal case, and for each variant asked for:
   ``stage1_objective_gap``: ``(J_fast - J_baseline) / |J_baseline|`` (negative: fast is better);
   both compare like with like: the baseline has no inter-sample rows, so they use a Stage 1 of the
   fast solver with the paper's sampled-only rows (``stage1_sampled_s``, one solve), while
-  ``stage1_s`` is the mechanism's own (since issue 13 with inter-sample safety by default); not
+  ``stage1_s`` is the mechanism's own (with inter-sample safety, the default); not
   for P6, which runs no Stage 1 on the reports.
 """
 

@@ -85,11 +85,11 @@ class MechanismOptions:
             execution) keeps the three Bezier control points of each interval inside a halfspace
             split of that interval, so the executed trajectories are separated in continuous time,
             not only at the samples. ``False`` is the paper's sampled-only semantics (separation
-            and clearance at the samples, as DESIGN section 3 states the safety constraints), kept
+            and clearance at the samples, as the paper states the safety constraints), kept
             for reproducing the paper: its plans can dip below ``2r`` and ``r`` between samples
-            (0.594 m and 0.279 m on ``paper-nominal``). The default was ``False`` until issue 13
-            ("safety by default means safety between the samples too"); DESIGN section 6 asks for
-            this default (the check over the whole executed path, the sampled-only one an option).
+            (0.594 m and 0.279 m on ``paper-nominal``). The default was ``False`` in the package's
+            first versions (``CHANGELOG.md``); ``docs/design.md#safety-between-the-samples`` says why
+            it is ``True`` (the check covers the whole executed path, the sampled-only one is an option).
         continuous_safety: whether the continuous-time margins are part of the safety verdict
             (``safe``, status ``unsafe``); ``None`` (default) follows ``inter_sample_safety``, so by
             default an ``ok`` outcome is certified over the whole executed path. The margins are

@@ -97,7 +97,7 @@ class Outcome:
 
     # -- JSON ------------------------------------------------------------------------------------
     def to_dict(self, include_timings: bool = True) -> dict[str, Any]:
-        """The outcome JSON of DESIGN section 5 (NaN and +-inf become ``null``: strict JSON)."""
+        """The outcome JSON of docs/design.md#public-surface (NaN and +-inf become ``null``: strict JSON)."""
         scalar = bool(np.all(self.multipliers[:, 0] == self.multipliers[:, 1]))
         multipliers = self.multipliers[:, 0].tolist() if scalar else self.multipliers.tolist()
         agents = [
@@ -203,7 +203,7 @@ def _float(value) -> float:
 def check_outcome_identities(data: dict[str, Any], rtol: float = 1e-9) -> list[str]:
     """Recompute the identities of an outcome JSON dict; returns a list of violations (empty: consistent).
 
-    Per status (DESIGN section 5, docs/reliability.md):
+    Per status (docs/design.md#public-surface, docs/reliability.md):
 
     - ``ok``, ``pivot_failed``, ``unsafe`` (an allocation was executed): every number is finite, the
       true costs recompute from ``executed`` and ``scenario``, ``transfer_i == sum_{j != i}

@@ -179,7 +179,7 @@ class AgentSpec:
 
     ``theta_i = (Q_i, Qf_i, R_i)``; the goal must be a rest state (zero velocity), since the
     agent holds it for every step ``k >= L_i``. ``reference`` is the *public* reference type
-    ``(Q, Qf, R)`` the strategyproof variant P6 builds its corridors on (DESIGN section 3b);
+    ``(Q, Qf, R)`` the strategyproof variant P6 builds its corridors on (docs/design.md#p6-maximal-in-range);
     ``None`` means the paper's nominal weights (:data:`NOMINAL_REFERENCE`).
     """
 
@@ -353,7 +353,7 @@ class Problem:
     def without(self, i: int) -> Problem:
         """The leave-one-out problem with agent ``i`` removed.
 
-        The horizon stays the full problem's ``T`` (DESIGN section 3): the removed agent may
+        The horizon stays the full problem's ``T`` (docs/design.md#notation-and-signs): the removed agent may
         have been the one landing last.
         """
         return replace(

@@ -32,7 +32,7 @@ from typing import Any
 
 from aam_vcg_env.studies.tasks import ERROR_STATUS, Task, canonical_json
 
-#: "2" since issue 13 made inter-sample safety the default: a task key holds only the options that
+#: "2" since inter-sample safety became the default: a task key holds only the options that
 #: differ from the defaults, so a schema-1 store's rows (sampled-only safety) would be read as
 #: results of today's default; such a store is refused with its schema named, never mixed in
 SCHEMA_VERSION = "2"

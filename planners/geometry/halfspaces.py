@@ -1,6 +1,7 @@
 """The halfspace library built from the nominal (Stage-1) positions.
 
-Seen from agent ``a`` against agent ``b`` at step ``k`` (agent-centric form of DESIGN section 3):
+Seen from agent ``a`` against agent ``b`` at step ``k`` (agent-centric form of
+``docs/design.md#corridors-and-mixing-variables``):
 
     n_ab = (p_b - p_a) / ||p_b - p_a||      unit normal towards b
     s_ab = n_ab' p_a                        own anchor
@@ -131,7 +132,7 @@ class Halfspaces:
         """Bounds on ``mu_ab``: ``[r_c/d, 1 - r_c/d]`` (feasibility-preserving) or ``[0, 1]``.
 
         With the bounded form each agent's nominal position satisfies its own row for every
-        reconciled split, so every final re-solve is feasible (DESIGN section 3).
+        reconciled split, so every final re-solve is feasible (docs/design.md#corridors-and-mixing-variables).
         """
         if not bounded:
             return np.zeros_like(self.gap), np.ones_like(self.gap)

@@ -235,7 +235,7 @@ def allocate(
     start_of: Callable[[Order | None], TrajectorySet] | None = None,
 ) -> Allocation:
     """Run the allocation pipeline of ``variant`` for reported ``weights`` from every candidate
-    passing order and keep the best (section 3b of DESIGN).
+    passing order and keep the best (docs/design.md#passing-orders).
 
     ``orders`` defaults to :func:`planners.stage1.passing_orders.candidate_orders` of
     ``options.stage1_orders`` (a leave-one-out run passes the induced orders). The whole pipeline

@@ -1,4 +1,4 @@
-"""P6: strategyproof by construction, a maximal-in-range VCG mechanism (DESIGN section 3b).
+"""P6: strategyproof by construction, a maximal-in-range VCG mechanism (docs/design.md#p6-maximal-in-range).
 
 1. *Range.* For every candidate passing order ``k`` (:mod:`planners.stage1.passing_orders`, option
    ``stage1_orders``), Stage 1 is solved with the agents' **public reference types**

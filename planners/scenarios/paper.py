@@ -25,7 +25,7 @@ PAPER_RADIUS = 0.3
 NOMINAL_MISREPORTER = 2  # agent 3 in the paper's numbering
 NOMINAL_MISREPORT = 100.0
 
-#: the paper's Monte Carlo ranges (DESIGN section 4)
+#: the paper's Monte Carlo ranges (docs/design.md#scenarios)
 MONTECARLO_RANGES = {
     "start_x": (30.0, 50.0),
     "goal_x": (-50.0, -30.0),
@@ -85,7 +85,7 @@ def nominal_multipliers(n_agents: int = 3) -> list[float]:
 
 
 def sample(rng: np.random.Generator, n_agents: int = 3, max_tries: int = 1000) -> Problem:
-    """One draw of the paper's Monte Carlo sampler (DESIGN section 4).
+    """One draw of the paper's Monte Carlo sampler (docs/design.md#scenarios).
 
     Start ``x ~ U[30, 50]``, goal ``x ~ U[-50, -30]``, start and goal ``y ~ U[-4, 4]``, start
     velocity components ``~ U[-0.5, 0.5]``, a per-agent true cost scale ``~ U[1, 50]`` applied

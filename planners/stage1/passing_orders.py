@@ -1,7 +1,7 @@
 """Candidate passing orders: the combinatorial part of Stage 1, fixed by the scenario alone.
 
 The order in which aircraft pass the bottleneck is the local minimum a Stage-1 start leads to;
-SCP from one start keeps it (DESIGN section 3b). A *candidate set* is a list of permutations
+SCP from one start keeps it (docs/design.md#passing-orders). A *candidate set* is a list of permutations
 ``order = (a_0, a_1, ...)`` (``a_0`` passes first) that depends on the problem's public data
 only, never on the reports, so every mechanism that searches over it stays report-independent
 in what it tries. Option ``stage1_orders`` (:class:`planners.MechanismOptions`):

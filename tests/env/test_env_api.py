@@ -1,10 +1,10 @@
-"""The PettingZoo environment (DESIGN sections 1, 5, 6): API conformance, determinism, pickling,
-rendering, registration, bad actions, rewards, multi-round episodes and the Monte Carlo scenario.
+"""The PettingZoo environment (docs/design.md#public-surface, #determinism-and-errors): API conformance,
+determinism, pickling, rendering, registration, bad actions, rewards, multi-round episodes and the Monte Carlo scenario.
 
 Nearly everything runs the fast ``compact`` scenario (a mechanism run is a fraction of a second);
 the paper's nominal case is stepped once, the Monte Carlo scenario once (about 3-4 s a step).
 
-Over 350 lines: one test per clause of the environment's public contract (DESIGN section 5); the
+Over 350 lines: one test per clause of the environment's public contract (docs/design.md#public-surface); the
 shared helpers (``make``, ``actions_for``) keep them in one module.
 """
 
@@ -214,7 +214,8 @@ print(" ".join(float(rewards[a]).hex() + "," + float(infos[a]["transfer"]).hex()
 
 
 def test_deterministic_across_processes():
-    """DESIGN section 6: bit for bit across processes (a fresh interpreter gives the same numbers)."""
+    """Bit for bit across processes (a fresh interpreter gives the same numbers;
+    docs/design.md#determinism-and-errors)."""
     env = make()
     env.reset(seed=0)
     _, rewards, _, _, infos = env.step(actions_for(env, (100.0, 0.01)))

@@ -1,6 +1,6 @@
 """The environment configuration and the action codec (no mechanism runs here).
 
-Bad config values raise planners.ValidationError naming the field (DESIGN section 6); the
+Bad config values raise planners.ValidationError naming the field (docs/design.md#determinism-and-errors); the
 documented defaults are what the environment uses; actions and report multipliers map both ways.
 
 Over 350 lines: one short test per config key and per codec direction (a table of cases).

@@ -1,4 +1,4 @@
-"""Determinism and isolation (issue 6), beyond what ``test_env_api.py`` pins (one step across one
+"""Determinism and isolation, beyond what ``test_env_api.py`` pins (one step across one
 child process; two environments run one after the other; a cache-off replay; an in-process
 pickle round trip):
 

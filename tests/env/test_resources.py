@@ -1,4 +1,4 @@
-"""Resource bounds (issue 6): memory does not grow over many consecutive steps of one environment,
+"""Resource bounds: memory does not grow over many consecutive steps of one environment,
 and the built solvers are reused, not rebuilt or leaked.
 
 One environment (compact(2), P4 with transfers, outcome cache off, so every step is a full

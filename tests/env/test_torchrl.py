@@ -23,7 +23,7 @@ from aam_vcg_env.infos import BASE_KEYS, NOT_RUN
 
 #: TorchRL names the PettingZoo version it was tested with; any other version gets this note, nothing else may warn
 TESTED_VERSION_NOTE = "PettingZoo in TorchRL is tested using version"
-#: the issue's snippet, exactly: with no other line it must give a working TorchRL env
+#: the smallest use of the wrapper, exactly as a user writes it: with no other line it must give a working TorchRL env
 SNIPPET = """
 import aam_vcg_env
 from torchrl.envs.libs.pettingzoo import PettingZooWrapper

@@ -1,5 +1,6 @@
-"""Continuous-time safety (issue 6): the certificate between samples and the inter-sample option,
-the default since issue 13 (``inter_sample_safety=False`` is the paper's sampled-only semantics).
+"""Continuous-time safety: the certificate between samples and the inter-sample option,
+the default (docs/design.md#safety-between-the-samples; ``inter_sample_safety=False`` is the paper's
+sampled-only semantics).
 
 Under the zero-order hold the position between two samples is a quadratic Bezier curve with
 control points ``p_k, p_k + dt/2 v_k, p_{k+1}``. Pinned here:
@@ -288,7 +289,7 @@ def test_continuous_safety_follows_the_option_unless_given():
     assert planners.MechanismOptions(inter_sample_safety=True, continuous_safety=False).continuous_safety is False
 
 
-# -- the default (issue 13): safety between the samples too ---------------------------------------------------
+# -- the default: safety between the samples too ---------------------------------------------------
 def test_the_default_options_plan_and_check_between_the_samples():
     options = planners.MechanismOptions()
     assert options.inter_sample_safety is True and options.continuous_safety is True

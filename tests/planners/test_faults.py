@@ -1,4 +1,4 @@
-"""Fault injection with real inputs and options (issue 6): every failure mode is reachable, ends in
+"""Fault injection with real inputs and options: every failure mode is reachable, ends in
 its documented status and fallback, keeps the environment running, and never returns an unsafe
 trajectory as ``ok``. No solver is mocked: each failure is produced by the solvers themselves.
 

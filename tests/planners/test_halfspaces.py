@@ -1,4 +1,4 @@
-"""Corridor geometry of ``planners.geometry.halfspaces`` (DESIGN section 3, "Halfspaces" and "Obstacle halfspaces").
+"""Corridor geometry of ``planners.geometry.halfspaces`` (docs/design.md#corridors-and-mixing-variables).
 
 Pure numpy: no solver runs except in the last test, which checks a real (compact) allocation.
 The geometric facts pinned here:

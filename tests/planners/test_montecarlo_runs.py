@@ -1,4 +1,4 @@
-"""Sampled paper-montecarlo scenarios (DESIGN section 4): never a crash, never silently unsafe.
+"""Sampled paper-montecarlo scenarios (docs/design.md#scenarios): never a crash, never silently unsafe.
 
 The default suite runs P4 on ``DEFAULT_MC_SEEDS``; ``-m slow`` runs every variant on ``SLOW_MC_SEEDS``.
 """

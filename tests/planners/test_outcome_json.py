@@ -1,4 +1,4 @@
-"""The outcome JSON (``"schema": "aam-vcg/outcome/1"``, DESIGN section 5): checkable from the file alone.
+"""The outcome JSON (``"schema": "aam-vcg/outcome/1"``, docs/design.md#public-surface): checkable from the file alone.
 
 Costs are recomputed from ``executed`` and ``scenario`` with ``conftest.quadratic_cost`` (explicit
 loops, independent of ``planners.cost``).

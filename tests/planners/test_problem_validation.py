@@ -1,4 +1,5 @@
-"""Bad input raises planners.ValidationError whose ``.field`` names the offending field (DESIGN section 6).
+"""Bad input raises planners.ValidationError whose ``.field`` names the offending field
+(docs/design.md#determinism-and-errors).
 
 Every check here is pure validation: no solver runs (``planners.run`` validates before solving).
 

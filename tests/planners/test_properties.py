@@ -1,4 +1,4 @@
-"""Property-based tests over the scenario space (issue 6).
+"""Property-based tests over the scenario space.
 
 Random agent counts (2-5), starts, goals, landing steps, cost scales, obstacles (none, a random
 disc, or a tunnel of two walls with a random opening) and multipliers in the allowed range.

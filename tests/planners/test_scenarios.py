@@ -1,4 +1,4 @@
-"""Scenarios (DESIGN section 4): the paper's nominal data, the scaling family, the Monte Carlo
+"""Scenarios (docs/design.md#scenarios): the paper's nominal data, the scaling family, the Monte Carlo
 sampler and scenario files. No solver runs here."""
 
 from __future__ import annotations

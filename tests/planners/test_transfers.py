@@ -1,4 +1,4 @@
-"""Clarke-pivot transfers on hand-computable problems (DESIGN section 3, "Stage 3").
+"""Clarke-pivot transfers on hand-computable problems (docs/design.md#transfers).
 
 - far lanes: the two agents never interact, so each one's cost is its single-agent LQ optimum,
   the pivot of ``i`` is the other's LQ optimum and every transfer is zero (all variants with transfers);

@@ -1,4 +1,4 @@
-"""``aam-vcg bench``: the table, the JSON the issue pins (keys, strictness) and the quality columns.
+"""``aam-vcg bench``: the table, the JSON it writes (keys, strictness) and the quality columns.
 
 Timings are never asserted (they live in ``benchmarks/results``); only that they were measured."""
 
