@@ -27,8 +27,8 @@ def main() -> None:
         meta = json.loads((Path(run) / "profile.json").read_text())
         n = sum(c.startswith("reward_") and c.endswith("_mean") for c in frame.columns)
         for i in range(n):
-            axes[0, col].plot(frame["steps"], frame[f"reward_{i}_mean"], label=f"agent {i + 1}")
-            axes[1, col].plot(frame["steps"], frame[f"log10_multiplier_{i}_mean"], label=f"agent {i + 1}")
+            axes[0, col].plot(frame["steps"], frame[f"reward_{i}_mean"], label=f"agent {i}")
+            axes[1, col].plot(frame["steps"], frame[f"log10_multiplier_{i}_mean"], label=f"agent {i}")
         axes[1, col].axhline(0.0, color="k", lw=0.8, ls=":")
         axes[0, col].set_title(
             f"{meta['scenario']} {meta['variant']} ({meta['mode']} PPO, seed {meta['seed']})", fontsize=9

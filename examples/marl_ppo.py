@@ -75,8 +75,8 @@ def plot_curve(frame: pd.DataFrame, n: int, title: str, path: Path) -> None:
 
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
     for i in range(n):
-        top.plot(frame["steps"], frame[f"reward_{i}_mean"], label=f"agent {i + 1}")
-        bottom.plot(frame["steps"], frame[f"log10_multiplier_{i}_mean"], label=f"agent {i + 1}")
+        top.plot(frame["steps"], frame[f"reward_{i}_mean"], label=f"agent {i}")
+        bottom.plot(frame["steps"], frame[f"log10_multiplier_{i}_mean"], label=f"agent {i}")
     bottom.axhline(0.0, color="k", lw=0.8, ls=":")
     top.set_ylabel("mean reward u_i / s_i")
     bottom.set_ylabel("mean log10 lambda_i")
@@ -130,7 +130,7 @@ def main(argv=None) -> None:
         results = {"learned": nash_conv(env, learned), "truthful": nash_conv(env)}
     for i in range(env.n_agents):
         gains = [f"{r.gains[i]:,.4g}" if r is not None else "-" for r in (results["learned"], results["truthful"])]
-        table.add_row(f"{i + 1}", f"{learned[i]:.4g}", f"{np.log10(learned[i]):+.3f}", *gains)
+        table.add_row(f"{i}", f"{learned[i]:.4g}", f"{np.log10(learned[i]):+.3f}", *gains)
     console.print(table)
     summary = {"scenario": env.problem.name, "variant": args.variant, "steps": args.steps, "mode": mode,
                "seed": args.seed, "multipliers": learned.tolist(), "seconds": round(elapsed, 1)}  # fmt: skip

@@ -5,10 +5,16 @@ others report truthfully. Actions are a discrete grid of multipliers, and the en
 outcome cache makes every revisit of a report profile free (the mechanism is deterministic), so
 on a fixed scenario training costs one mechanism run per grid point plus PPO's own updates.
 At the end the script prints the policy's distribution over the multipliers next to the exact
-utility of each (from the same cached outcomes): under P4 the truthful report should win, under
-P1 (no transfers) overstating the weights pays.
+utility of each (from the same cached outcomes) and the grid's exact best response.
 
-    python examples/ppo_probe.py                      # paper-nominal, agent 3 learns, P4
+What to expect: under P1 (no transfers) overstating the weights pays. P4's Clarke pivot removes
+most of the gain but not all of it, because its allocation is a local optimum: on
+``paper-nominal`` the exact best response of agent 2 on the default grid under P4 is ``0.1``, not
+the truth (the gain is small beside ``|u|``). On ``compact`` with three agents the truth is the
+grid's best response of agent 0 under P4, and under P6, strategyproof by construction, no report
+beats the truth beyond the QP tolerance anywhere.
+
+    python examples/ppo_probe.py                      # paper-nominal, agent 2 (the paper's agent 3) learns, P4
     python examples/ppo_probe.py --variant P1 --scenario compact --agents 3 --learner 0
 
 Needs the ``rl`` extra: ``pip install -e ".[rl]"``.
@@ -34,7 +40,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--scenario", default="paper-nominal", help="scenario name or file (default paper-nominal)")
     parser.add_argument("--agents", type=int, default=None, help="agent count for scenario families")
     parser.add_argument("--variant", default="P4", choices=planners.VARIANTS)
-    parser.add_argument("--learner", type=int, default=2, help="index of the learning agent (default 2: agent 3)")
+    parser.add_argument("--learner", type=int, default=2, help="0-based index of the learning agent (default 2)")
     parser.add_argument("--timesteps", type=int, default=1024, help="PPO environment steps (default 1024)")
     parser.add_argument("--seed", type=int, default=0)
     return parser.parse_args(argv)
@@ -65,7 +71,7 @@ def main(argv=None) -> None:
         probs = model.policy.get_distribution(obs_tensor).distribution.probs.numpy().ravel()
     parallel = env.parallel
     grid = np.array(env.codec.grid)
-    table = Table(title=f"{parallel.problem.name} - {args.variant} - agent {args.learner + 1} learns")
+    table = Table(title=f"{parallel.problem.name} - {args.variant} - agent {args.learner} learns")
     for column in ("multiplier", "policy probability", "utility u_i", "transfer t_i"):
         table.add_column(column, justify="right")
     utilities = []

@@ -328,7 +328,7 @@ def main(argv=None) -> None:
         results = {"learned": nash_conv(env, learned, **search), "truthful": nash_conv(env, **search)}
     for i in range(env.n_agents):
         gains = "  ".join(f"gain ({name}) {r.gains[i]:,.4g}" for name, r in results.items())
-        print(f"agent {i + 1}: learned lambda {learned[i]:.4g} (log10 {np.log10(learned[i]):+.3f}; initial "
+        print(f"agent {i}: learned lambda {learned[i]:.4g} (log10 {np.log10(learned[i]):+.3f}; initial "
               f"{training.initial[i]:.4g})  {gains}")  # fmt: skip
     for name, r in results.items():
         summary[f"nash_conv_{name}"] = r.nash_conv

@@ -157,7 +157,7 @@ def continuous_distance(p: np.ndarray, v: np.ndarray, u: np.ndarray, dt: float) 
 def independent_violations(
     problem: planners.Problem, states: np.ndarray, controls: np.ndarray, continuous: bool = False
 ) -> list[str]:
-    """The safety conditions of DESIGN section 3, recomputed here with explicit loops (not
+    """The safety conditions of docs/design.md#stage-1, recomputed here with explicit loops (not
     :func:`planners.check_safety`): pairwise distance ``>= 2r`` and obstacle clearance ``>= r`` at
     the samples and, with ``continuous``, over continuous time; speed and control bounds; the
     dynamics residual; start and landing. Non-finite trajectories are one violation."""
@@ -267,7 +267,7 @@ def nominal_multipliers() -> list[float]:
 
 @pytest.fixture(scope="session")
 def nominal_run(run_cache, nominal_problem, nominal_multipliers) -> Callable[..., planners.Outcome]:
-    """``nominal_run(variant, **options)``: the nominal case with the paper's misreport (agent 3 x100),
+    """``nominal_run(variant, **options)``: the nominal case with the paper's misreport (agent 2 x100),
     computed once per session."""
 
     def get(variant: str, **options) -> planners.Outcome:

@@ -76,7 +76,7 @@ def quoted_main_job() -> dict[str, float | str]:
 
 def test_the_main_jobs_quoted_summary_holds_within_the_cross_machine_tolerance(nominal_run):
     """The quoted summary is one machine's (the README says which); on any machine a fresh run of the
-    main job (paper-nominal, P4, agent 3 x100) agrees with it within the regression test's measured
+    main job (paper-nominal, P4, agent 2 x100) agrees with it within the regression test's measured
     tolerance of that case (and the printed rounding): the valuation relative to ``|V|``, the margins
     in metres; the verdict and the central calls exactly."""
     quoted, outcome = quoted_main_job(), nominal_run("P4")

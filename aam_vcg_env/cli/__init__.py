@@ -7,10 +7,10 @@
     aam-vcg probe [--scenarios 5] [--variants P4] [--out DIR]
     aam-vcg report [RESULTS_DIR]
 
-With no options ``aam-vcg run`` runs the paper's nominal case (agent 3 misreports x100, P4)
+With no options ``aam-vcg run`` runs the paper's nominal case (agent 2, the paper's agent 3, misreports x100, P4)
 and writes ``results/outcome.json`` and the figures into ``results/``. Bad input ends with one
 readable line on stderr and exit status 2. The study commands (:mod:`aam_vcg_env.studies`,
-docs/studies.md) write into a results directory and resume from its store.
+``docs/studies.md``) write into a results directory and resume from its store.
 """
 
 from __future__ import annotations
@@ -31,7 +31,8 @@ DEFAULT_RESULTS = Path("results")
 
 
 def parse_multipliers(text: str) -> list:
-    """``"1,1,100"`` -> ``[1.0, 1.0, 100.0]``; ``"1,2:0.5,1"`` gives agent 1 ``(lambda_Q, lambda_R) = (2, 0.5)``."""
+    """``"1,1,100"`` -> ``[1.0, 1.0, 100.0]``; ``"1,2:0.5,1"`` gives agent 1 (0-based)
+    ``(lambda_Q, lambda_R) = (2, 0.5)``."""
     values = []
     for item in text.split(","):
         item = item.strip()
@@ -114,7 +115,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--variant", default="P4", choices=planners.VARIANTS)
     run.add_argument("--multipliers", default=None, help="report multipliers, e.g. 1,1,100 (default: the paper's)")
     add_mechanism_flags(run.add_argument_group("mechanism options"))
-    run.add_argument("--corridor-agent", type=int, default=None, help="agent whose corridor is drawn")
+    run.add_argument(
+        "--corridor-agent",
+        type=int,
+        default=None,
+        help="0-based index of the agent whose corridor is drawn (default: the largest report)",
+    )
     run.add_argument("--json", default=None, help="write the outcome JSON here")
     run.add_argument("--plots", default=None, help="write the figures into this folder")
     run.set_defaults(handler=_run)

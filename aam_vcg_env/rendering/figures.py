@@ -178,9 +178,9 @@ def plot_corridor(
         ax.grid(True, lw=0.3, alpha=0.5)
     color = agent_color(agent)
     handles = [
-        Patch(facecolor=(*color, 0.25), edgecolor=color, label=f"corridor of agent {agent + 1} (allowed centres)"),
-        Patch(facecolor=(*color, 0.45), edgecolor=color, label=f"agent {agent + 1} disc (radius r)"),
-        Line2D([], [], marker="+", color="k", ls="none", label=f"agent {agent + 1} Stage-1 nominal"),
+        Patch(facecolor=(*color, 0.25), edgecolor=color, label=f"corridor of agent {agent} (allowed centres)"),
+        Patch(facecolor=(*color, 0.45), edgecolor=color, label=f"agent {agent} disc (radius r)"),
+        Line2D([], [], marker="+", color="k", ls="none", label=f"agent {agent} Stage-1 nominal"),
     ]
     if show_others:
         handles.append(Line2D([], [], color="0.3", ls="--", lw=0.9, label="other agents' corridors"))
@@ -191,7 +191,7 @@ def plot_corridor(
     ]
     figure.legend(handles=handles, loc="outside lower center", ncols=4, fontsize=8)
     figure.suptitle(
-        f"Corridor of agent {agent + 1} ($\\lambda$ = {_multiplier_text(outcome, agent)}) - "
+        f"Corridor of agent {agent} ($\\lambda$ = {_multiplier_text(outcome, agent)}) - "
         f"{problem.name}, variant {outcome.variant}",
         fontsize=10,
     )
@@ -232,12 +232,12 @@ def plot_mixing(outcome: Outcome, ncols: int = 3) -> Figure:
     separator = "," if problem.n_agents >= 10 else ""
     for n, ((i, j), ax) in enumerate(zip(pairs, panels, strict=True)):
         color = PAIR_COLORS[n % len(PAIR_COLORS)]
-        label = f"$\\mu^*_{{{i + 1}{separator}{j + 1}}}$"
+        label = f"$\\mu^*_{{{i}{separator}{j}}}$"
         combined.plot(time, mixing[i, j], color=color, lw=1.6, zorder=3, label=label)
         ax.fill_between(time, 0.0, low[i, j], color=color, alpha=0.2, lw=0, zorder=1)
         ax.fill_between(time, high[i, j], 1.0, color=color, alpha=0.2, lw=0, zorder=1)
         ax.plot(time, mixing[i, j], color=color, lw=1.4, zorder=3)
-        ax.set_title(f"{label} (agent {i + 1} vs agent {j + 1})", fontsize=9)
+        ax.set_title(f"{label} (agent {i} vs agent {j})", fontsize=9)
         ax.set_xlabel("t (s)", fontsize=8)
     for ax in [combined, *panels]:
         if passage_span is not None:
@@ -260,10 +260,10 @@ def plot_mixing(outcome: Outcome, ncols: int = 3) -> Figure:
 def save_outcome_figures(
     outcome: Outcome, directory: str | Path, agent: int | None = None, dpi: int = 120
 ) -> list[Path]:
-    """Write ``trajectories.png``, ``corridor_agent{K}.png`` (K 1-based) and ``mixing.png``.
+    """Write ``trajectories.png``, ``corridor_agent{K}.png`` (K the 0-based agent index) and ``mixing.png``.
 
     ``agent`` is the 0-based index whose corridor is drawn; by default the agent with the largest
-    report multiplier (the misreporter; agent 3 in the paper's nominal case). The corridor and
+    report multiplier (the misreporter; agent 2 in the paper's nominal case, the paper's "agent 3"). The corridor and
     mixing figures are skipped when the outcome has no corridors (P2, or a run that failed before
     them). Creates ``directory``; returns the paths written.
     """
@@ -275,7 +275,7 @@ def save_outcome_figures(
     figures = [("trajectories.png", plot_trajectories)]
     has_corridors = outcome.allocation.halfspaces is not None and outcome.allocation.mixing is not None
     if has_corridors and display_states(outcome) is not None:
-        figures.append((f"corridor_agent{agent + 1}.png", lambda o: plot_corridor(o, agent)))
+        figures.append((f"corridor_agent{agent}.png", lambda o: plot_corridor(o, agent)))
     if has_corridors:
         figures.append(("mixing.png", plot_mixing))
     written = []

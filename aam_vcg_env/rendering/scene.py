@@ -5,7 +5,7 @@ the drawing helpers of the scene (walls, agent discs, trajectories).
 A corridor ``{p : A_k p <= b_k}`` constrains the agent's *centre*: its pairwise rows are already
 shifted by the corridor radius ``r_c`` and its obstacle rows are tangent to the walls inflated by
 ``r_c``; the figures draw the disc of radius ``r`` around the centre to show the body.
-Agents are numbered from 1 in every label (agent index 2 is "agent 3"), as in the paper.
+Agents are numbered from 0 in every label, as everywhere in the package (the paper's "agent 3" is agent 2).
 """
 
 from __future__ import annotations
@@ -268,7 +268,7 @@ def _draw_scene(ax: Axes, outcome: Outcome, states: np.ndarray | None, box: Box,
 
 def _trajectory_legend_handles(outcome: Outcome) -> list:
     handles: list = [
-        Line2D([], [], color=agent_color(i), lw=1.6, label=f"agent {i + 1} ($\\lambda$={_multiplier_text(outcome, i)})")
+        Line2D([], [], color=agent_color(i), lw=1.6, label=f"agent {i} ($\\lambda$={_multiplier_text(outcome, i)})")
         for i in range(outcome.n_agents)
     ]
     if executed_available(outcome):

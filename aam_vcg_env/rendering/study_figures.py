@@ -2,7 +2,7 @@
 
 - :func:`sweep_figure`: utility, utility gain, true cost and transfer of the swept agent vs its
   multiplier, one line per variant, the truthful point marked;
-- :func:`delta_u_figure`: histograms of the misreporter's ``Delta u`` per variant;
+- :func:`gain_figure`: histograms of the misreporter's gain ``u(misreport) - u(truth)`` per variant;
 - :func:`social_valuation_figure`: mean social valuation per variant, truthful and misreport,
   with 95% confidence intervals, and the paired difference to P4;
 - :func:`probe_curves_figure` and :func:`best_response_figure`: the probe's utility curves and
@@ -11,7 +11,7 @@
   (:func:`aam_vcg_env.rendering.figures.save_outcome_figures`) and an animated GIF of its allocation from
   the environment's frames (:class:`aam_vcg_env.rendering.frames.FrameRenderer`).
 
-Agents are numbered from 1 in labels, as in the paper.
+Agents are numbered from 0 in labels, as everywhere in the package (``agent_0``, the tables, ``--agent``).
 """
 
 from __future__ import annotations
@@ -64,15 +64,15 @@ def save_figure(figure: Figure, path: str | Path, dpi: int = 120) -> Path:
 
 
 def sweep_figure(frame: pd.DataFrame, agent: int, title: str = "") -> Figure:
-    """``frame``: the swept agent's rows (``variant``, ``multiplier``, ``utility``, ``delta_u``,
+    """``frame``: the swept agent's rows (``variant``, ``multiplier``, ``utility``, ``gain``,
     ``true_cost``, ``transfer``, ``status``)."""
     figure = _new_figure((11, 7.5))
     axes = figure.subplots(2, 2, sharex=True)
     panels = [
-        ("utility", f"utility $u_{{{agent + 1}}}$"),
-        ("delta_u", f"$u_{{{agent + 1}}}(\\lambda) - u_{{{agent + 1}}}(1)$"),
-        ("true_cost", f"true cost $J_{{{agent + 1}}}$"),
-        ("transfer", f"transfer $t_{{{agent + 1}}}$"),
+        ("utility", f"utility $u_{{{agent}}}$"),
+        ("gain", f"gain $u_{{{agent}}}(\\lambda) - u_{{{agent}}}(1)$"),
+        ("true_cost", f"true cost $J_{{{agent}}}$"),
+        ("transfer", f"transfer $t_{{{agent}}}$"),
     ]
     for ax, (column, label) in zip(axes.flat, panels, strict=True):
         for variant, rows in frame.groupby("variant", sort=True):
@@ -90,46 +90,67 @@ def sweep_figure(frame: pd.DataFrame, agent: int, title: str = "") -> Figure:
         ax.grid(True, lw=0.4, alpha=0.5)
         ax.axvline(1.0, color="0.5", lw=0.8, ls=":")
     for ax in axes[1]:
-        ax.set_xlabel(f"report multiplier $\\lambda_{{{agent + 1}}}$ (others fixed)")
+        ax.set_xlabel(f"report multiplier $\\lambda_{{{agent}}}$ (others fixed)")
     handles, labels = axes[0, 0].get_legend_handles_labels()
     handles.append(Line2D([], [], marker="*", ms=12, color="w", mfc="0.6", mec="k", label="truthful ($\\lambda = 1$)"))
     figure.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=9)
-    figure.suptitle(title or f"Misreport sweep of agent {agent + 1}", fontsize=11)
+    figure.suptitle(title or f"Misreport sweep of agent {agent}", fontsize=11)
     return figure
 
 
-def delta_u_figure(delta: pd.DataFrame, bins: int = 20) -> Figure:
-    """``delta``: one row per (run, variant) with ``delta_u``; one histogram panel per variant."""
-    variants = sorted(delta["variant"].unique())
+def gain_figure(runs: pd.DataFrame, tolerance: float = 1e-6) -> Figure:
+    """Histograms of the misreport's gain relative to the truthful utility, one panel per variant.
+
+    ``runs``: one row per (run, variant) with ``gain = u(misreport) - u(truth)`` and
+    ``utility_truthful``. The x axis is ``gain / |u(truth)|`` on a symlog scale whose linear part
+    is the solver tolerance ``[-tolerance, tolerance]``: that band is one shaded bin of its own
+    ("within tolerance"), so a bar never straddles the line between "the misreport paid" and
+    "truth paid". Each title gives the three shares (pays beyond tolerance, within it, truth better
+    beyond it); the legend sits below the panels, never over a bar.
+    """
+    variants = sorted(runs["variant"].unique())
     ncols = min(3, max(1, len(variants)))
     nrows = int(np.ceil(len(variants) / ncols)) if variants else 1
-    figure = _new_figure((4.2 * ncols + 0.6, 3.3 * nrows + 0.8))
-    for n, variant in enumerate(variants):
-        ax = figure.add_subplot(nrows, ncols, n + 1)
-        values = delta.loc[delta["variant"] == variant, "delta_u"].dropna().to_numpy()
-        if values.size:
-            # Delta u spans many decades around 0 (solver noise to millions): symlog bins and axis
-            top = max(1.0, float(np.max(np.abs(values))))
-            positive = np.logspace(-2, np.log10(top) + 0.01, max(4, bins // 2))
-            edges = np.concatenate([-positive[::-1], positive])
-            ax.hist(values, bins=edges, color=variant_color(variant), alpha=0.8, edgecolor="k", lw=0.4)
-            ax.set_xscale("symlog", linthresh=1e-2)
-            decades = range(-2, int(np.ceil(np.log10(top))) + 1, 3)
-            ticks = [-(10.0**k) for k in reversed(decades)] + [0.0] + [10.0**k for k in decades]
-            ax.set_xticks(ticks, [f"{t:.0e}".replace("e+0", "e").replace("e-0", "e-") if t else "0" for t in ticks])
-            ax.tick_params(axis="x", labelrotation=45)
-            ax.axvline(float(np.mean(values)), color="k", lw=1.2, label=f"mean {np.mean(values):.3g}")
-            ax.axvline(float(np.median(values)), color="k", lw=1.0, ls="--", label=f"median {np.median(values):.3g}")
-        ax.axvline(0.0, color="tab:red", lw=0.9, ls=":")
+    figure = _new_figure((4.4 * ncols + 0.4, 3.2 * nrows + 1.3))
+    axes = [figure.add_subplot(nrows, ncols, n + 1) for n in range(len(variants))] or [figure.add_subplot(1, 1, 1)]
+    for ax, variant in zip(axes, variants, strict=False):
+        rows = runs[runs["variant"] == variant]
+        gain = rows["gain"].to_numpy(float)
+        scale = np.abs(rows["utility_truthful"].to_numpy(float))
+        keep = np.isfinite(gain) & np.isfinite(scale) & (scale > 0)
+        rel = gain[keep] / scale[keep]
+        pays, truth = rel > tolerance, rel < -tolerance
+        within = ~(pays | truth)
+        top = max(10 * tolerance, float(np.max(np.abs(rel))) * 1.5 if rel.size else 0.0)
+        decades = max(1, int(np.ceil(np.log10(top / tolerance))))
+        outer = np.logspace(np.log10(tolerance), np.log10(tolerance) + decades, 2 * decades + 1)
+        for values, edges, color, label in (
+            (rel[truth], -outer[::-1], "tab:green", "truth better beyond tolerance"),
+            (rel[within], np.array([-tolerance, tolerance]), "0.65", f"within tolerance (|gain| <= {tolerance:g} |u|)"),
+            (rel[pays], outer, "tab:red", "misreport pays beyond tolerance"),
+        ):
+            ax.hist(values, bins=edges, color=color, alpha=0.85, edgecolor="k", lw=0.4, label=label)
+        ax.axvspan(-tolerance, tolerance, color="0.9", zorder=0)
+        ax.set_xscale("symlog", linthresh=tolerance, linscale=0.6)
+        ticks = [-(10.0**k) for k in range(int(np.log10(top)) + 1, int(np.log10(tolerance)) - 1, -3)]
+        ticks = [t for t in ticks if abs(t) >= tolerance]
+        ticks = ticks + [0.0] + [-t for t in reversed(ticks)]
+        ax.set_xticks(ticks, [f"{t:.0e}".replace("e+0", "e").replace("e-0", "e-") if t else "0" for t in ticks])
+        ax.tick_params(axis="x", labelrotation=45, labelsize=7)
+        ax.tick_params(axis="y", labelsize=7)
+        n = rel.size
         ax.set_title(
-            f"{variant}: {np.mean(values < 0) if values.size else 0:.0%} negative (n = {values.size})", fontsize=9
+            f"{variant} (n = {n}): pays {np.mean(pays) if n else 0:.0%}, within tol. {np.mean(within) if n else 0:.0%},"
+            f" truth better {np.mean(truth) if n else 0:.0%}",
+            fontsize=8.5,
         )
-        ax.set_xlabel("$\\Delta u = u^{truth} - u^{misreport}$ of the misreporter", fontsize=8)
-        ax.tick_params(labelsize=7)
+        ax.set_xlabel("gain / |u(truth)| of the misreporter", fontsize=8)
+        ax.set_ylabel("runs", fontsize=8)
         ax.grid(True, lw=0.3, alpha=0.5)
-        ax.legend(fontsize=7)
+    handles, labels = axes[0].get_legend_handles_labels()
+    figure.legend(handles, labels, loc="outside lower center", ncols=3, fontsize=8)
     figure.suptitle(
-        "Delta u of the misreporting agent per variant ($\\Delta u \\geq 0$: truth-telling pays)", fontsize=10
+        "The misreport's gain, gain = u(misreport) - u(truth), relative to |u(truth)| (> 0: lying paid)", fontsize=10
     )
     return figure
 
@@ -191,7 +212,7 @@ def probe_curves_figure(curves: pd.DataFrame) -> Figure:
         ax.grid(True, lw=0.4, alpha=0.5)
     axes[0].set_ylabel("$(u_i(\\lambda) - u_i(1)) / |u_i(1)|$")
     agents = sorted(curves["agent"].unique())
-    handles = [Line2D([], [], color=agent_color(int(a)), label=f"agent {int(a) + 1}") for a in agents]
+    handles = [Line2D([], [], color=agent_color(int(a)), label=f"agent {int(a)}") for a in agents]
     figure.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=8)
     figure.suptitle(
         "Probe: utility gain of a misreport, per scenario and agent (above 0: the misreport pays)", fontsize=10

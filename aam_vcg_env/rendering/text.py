@@ -26,7 +26,7 @@ def outcome_table(outcome: planners.Outcome) -> str:
         table.add_column(col, justify="right")
     for i in range(outcome.n_agents):
         table.add_row(
-            str(i + 1),
+            str(i),
             _multiplier(outcome.multipliers[i]),
             _fmt(outcome.true_cost[i]),
             _fmt(outcome.reported_cost[i]),

@@ -1,4 +1,4 @@
-"""``aam-vcg montecarlo``: the paper's Monte Carlo protocol (DESIGN section 4, the paper's Sec. V-C).
+"""``aam-vcg montecarlo``: the paper's Monte Carlo protocol (``docs/design.md#scenarios``, the paper's Sec. V-C).
 
 Run ``r`` (``r = 0 .. runs-1``) uses the seed ``s = seed + r``: ``rng = default_rng(s)`` draws a
 scenario (:func:`planners.scenarios.sample`) and then a misreporter
@@ -10,13 +10,16 @@ runs with status ``ok``:
   *every* variant is ok in both profiles (the same runs for every variant, so the tiny
   differences between variants are not sampling noise), with 95% bootstrap intervals, the
   paired difference to P4, and the paper's Table II beside it (``x 1e8``);
-- **Delta u** ``= u_i(truth) - u_i(misreport)`` of the misreporter, per variant over the runs
-  where that variant is ok in both profiles: mean, median, fraction negative (the misreport paid),
-  a 95% BCa bootstrap interval of the mean (``scipy.stats.bootstrap``), and the paper's means.
+- **the misreport's gain** ``gain = u_i(misreport) - u_i(truth)`` of the misreporter (the sign of
+  every gain in the package: the sweep's, the probe's, ``reward_mode="gain"``; positive means
+  lying paid; the paper's ``Delta u`` is ``-gain``), per variant over the runs where that variant
+  is ok in both profiles: mean, median, the share of runs with a positive gain, the share where
+  it pays beyond ``PAY_TOL``, a 95% BCa bootstrap interval of the mean
+  (``scipy.stats.bootstrap``), and the paper's means in the same sign.
 
 Outputs: ``montecarlo.parquet`` (tidy), ``montecarlo_runs.parquet`` (one row per run and variant:
-social valuations, the misreporter's utilities, ``delta_u``, statuses), the tables
-``social_valuation`` and ``delta_u`` (``.csv`` / ``.md``), ``delta_u_hist.png``,
+social valuations, the misreporter's utilities, ``gain`` and ``gain_V``, statuses), the tables
+``social_valuation`` and ``gain`` (``.csv`` / ``.md``), ``gain_hist.png``,
 ``social_valuation.png``, and ``snapshot/`` (trajectory, corridor and mixing figures plus
 ``allocation.gif`` of one chosen run).
 """
@@ -41,8 +44,10 @@ from planners.options import check_variant
 
 #: the paper's Table II: average social valuation (x 1e8) over its 70 runs, truthful / misreport
 PAPER_SOCIAL_VALUATION = {"P2": (-3.30854, -3.3431), "P3": (-3.30907, -3.34105), "P4": (-3.30782, -3.33867)}
-#: the paper's mean Delta u of the misreporter (Sec. V-C: P1 -2.4e5, P4 2.74e6)
+#: the paper's mean Delta u = u(truth) - u(misreport) of the misreporter (Sec. V-C: P1 -2.4e5, P4 2.74e6)
 PAPER_DELTA_U = {"P1": -2.4e5, "P4": 2.74e6}
+#: the same means in this package's sign, ``gain = u(misreport) - u(truth) = -Delta u``
+PAPER_GAIN = {variant: -value for variant, value in PAPER_DELTA_U.items()}
 PAPER_RUNS = 70
 
 
@@ -87,22 +92,22 @@ def montecarlo_entries(
 
 
 def run_table(tidy: pd.DataFrame) -> pd.DataFrame:
-    """One row per (run, variant): social valuations, the misreporter's utilities and ``delta_u``."""
+    """One row per (run, variant): social valuations, the misreporter's utilities, ``gain`` and ``gain_V``."""
     liar = tidy[tidy["is_deviator"]]
     values = ["social_valuation", "utility", "true_cost", "transfer", "status"]
     wide = liar.set_index(["run", "seed", "deviator", "variant", "profile"])[values].unstack("profile")
     wide.columns = [f"{a}_{b}" for a, b in wide.columns]
     table = wide.reset_index().rename(columns={"deviator": "misreporter"})
-    table["delta_u"] = table["utility_truthful"] - table["utility_misreport"]
-    # with the others truthful the misreporter's pivot cancels, so Delta u is (up to execution)
-    # the difference of the two allocations' valuations: delta_V shows it beside Delta u
-    table["delta_V"] = table["social_valuation_truthful"] - table["social_valuation_misreport"]
+    table["gain"] = table["utility_misreport"] - table["utility_truthful"]
+    # with the others truthful the misreporter's pivot cancels, so its gain is (up to execution)
+    # the difference of the two allocations' valuations: gain_V shows it beside the gain
+    table["gain_V"] = table["social_valuation_misreport"] - table["social_valuation_truthful"]
     both_ok = (table["status_truthful"] == "ok") & (table["status_misreport"] == "ok")
-    table.loc[~both_ok, ["delta_u", "delta_V"]] = np.nan
+    table.loc[~both_ok, ["gain", "gain_V"]] = np.nan
     table["ok"] = both_ok
     columns = [
         "run", "seed", "misreporter", "variant", "social_valuation_truthful", "social_valuation_misreport",
-        "utility_truthful", "utility_misreport", "delta_u", "delta_V", "true_cost_truthful", "true_cost_misreport",
+        "utility_truthful", "utility_misreport", "gain", "gain_V", "true_cost_truthful", "true_cost_misreport",
         "transfer_truthful", "transfer_misreport", "status_truthful", "status_misreport", "ok",
     ]  # fmt: skip
     table["misreporter"] = table["misreporter"].astype("int64")
@@ -142,13 +147,13 @@ def social_valuation_summary(runs: pd.DataFrame, variants: Sequence[str], seed: 
 PAY_TOL = 1e-6
 
 
-def delta_u_summary(runs: pd.DataFrame, variants: Sequence[str], seed: int = 0) -> pd.DataFrame:
-    """Per variant: Delta u statistics, ``share_pays`` (``Delta u < -PAY_TOL |u_truth|``) and the
-    mean ``delta_V``."""
+def gain_summary(runs: pd.DataFrame, variants: Sequence[str], seed: int = 0) -> pd.DataFrame:
+    """Per variant: statistics of the misreport's gain, ``share_positive`` (``gain > 0``, however
+    small), ``share_pays`` (``gain > PAY_TOL |u_truth|``) and the mean ``gain_V``."""
     rows = []
     for variant in variants:
         chosen = runs[(runs["variant"] == variant) & runs["ok"]]
-        values = chosen["delta_u"].to_numpy(float)
+        values = chosen["gain"].to_numpy(float)
         scale = np.abs(chosen["utility_truthful"].to_numpy(float))
         low, high = bootstrap_ci(values, seed)
         rows.append(
@@ -157,14 +162,14 @@ def delta_u_summary(runs: pd.DataFrame, variants: Sequence[str], seed: int = 0) 
                 "runs": int(values.size),
                 "mean": float(np.mean(values)) if values.size else np.nan,
                 "median": float(np.median(values)) if values.size else np.nan,
-                "frac_negative": float(np.mean(values < 0)) if values.size else np.nan,
-                "share_pays": float(np.mean(values < -PAY_TOL * scale)) if values.size else np.nan,
-                "delta_V_mean": float(np.mean(chosen["delta_V"].to_numpy(float))) if values.size else np.nan,
+                "share_positive": float(np.mean(values > 0)) if values.size else np.nan,
+                "share_pays": float(np.mean(values > PAY_TOL * scale)) if values.size else np.nan,
+                "gain_V_mean": float(np.mean(chosen["gain_V"].to_numpy(float))) if values.size else np.nan,
                 "ci_low": low,
                 "ci_high": high,
                 "min": float(np.min(values)) if values.size else np.nan,
                 "max": float(np.max(values)) if values.size else np.nan,
-                "paper_mean": PAPER_DELTA_U.get(variant, np.nan),
+                "paper_mean": PAPER_GAIN.get(variant, np.nan),
             }
         )
     return pd.DataFrame(rows)
@@ -188,15 +193,15 @@ def _social_valuation_display(summary: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
-def _delta_u_display(summary: pd.DataFrame) -> pd.DataFrame:
-    out = summary.loc[:, ["variant", "runs", "mean", "median", "frac_negative", "share_pays"]].copy()
-    out = out.rename(columns={"share_pays": f"share pays (> {PAY_TOL:g} |u|)"})
+def _gain_display(summary: pd.DataFrame) -> pd.DataFrame:
+    out = summary.loc[:, ["variant", "runs", "mean", "median", "share_positive", "share_pays"]].copy()
+    out = out.rename(columns={"share_pays": f"share pays (> {PAY_TOL:g} |u|)", "share_positive": "share > 0"})
     out["95% CI of mean"] = [
         "-" if np.isnan(lo) else f"[{lo:.4g}, {hi:.4g}]"
         for lo, hi in zip(summary["ci_low"], summary["ci_high"], strict=True)
     ]
     out["min"], out["max"], out["paper mean"] = summary["min"], summary["max"], summary["paper_mean"]
-    out["mean delta_V"] = summary["delta_V_mean"]
+    out["mean gain_V"] = summary["gain_V_mean"]
     return out
 
 
@@ -210,7 +215,7 @@ def run_montecarlo(
     snapshot_run: int | None = 0,
     snapshot_variant: str | None = None,
 ) -> StudyResult:
-    """Run (or resume) the Monte Carlo study; tables ``montecarlo``, ``runs``, ``social_valuation``, ``delta_u``."""
+    """Run (or resume) the Monte Carlo study; tables ``montecarlo``, ``runs``, ``social_valuation``, ``gain``."""
     if runs < 1:
         raise planners.ValidationError("runs", f"must be >= 1, got {runs}")
     for v in variants:
@@ -236,8 +241,8 @@ def run_montecarlo(
         study.add_data(write_table(per_run, study.out / "montecarlo_runs.parquet", csv=settings.csv))
 
         sv, n_common = social_valuation_summary(per_run, variants, seed)
-        du = delta_u_summary(per_run, variants, seed)
-        sv_display, du_display = _social_valuation_display(sv), _delta_u_display(du)
+        du = gain_summary(per_run, variants, seed)
+        sv_display, du_display = _social_valuation_display(sv), _gain_display(du)
         sv_formats = {c: ".5f" for c in sv_display.columns if "(x1e8)" in c}
         sv_formats.update({c: ",.0f" for c in sv_display.columns if "minus P4" in c})
         du_formats = {
@@ -246,9 +251,9 @@ def run_montecarlo(
             "min": ",.4g",
             "max": ",.4g",
             "paper mean": ".3g",
-            "frac_negative": ".2f",
+            "share > 0": ".2f",
             f"share pays (> {PAY_TOL:g} |u|)": ".2f",
-            "mean delta_V": ",.4g",
+            "mean gain_V": ",.4g",
         }
         sv_title = (
             f"Average social valuation per variant over {n_common} common ok runs (of {runs}; paper: {PAPER_RUNS})"
@@ -258,23 +263,24 @@ def run_montecarlo(
             "beside it. 'minus P4' is the paired mean difference to P4 on the same runs "
             "(> 0: higher valuation than P4)."
         )
-        du_title = f"Delta u = u(truth) - u(misreport) of the misreporter (lambda = {misreport:g}), {runs} runs"
+        du_title = f"gain = u(misreport) - u(truth) of the misreporter (lambda = {misreport:g}), {runs} runs"
         du_note = (
-            "Per variant over its runs with both profiles ok; frac_negative is the share of runs with Delta u < 0, "
-            f"'share pays' the share where the misreport gains more than {PAY_TOL:g} of |u(truth)| (beyond solver "
-            "tolerance); the interval is a 95% BCa bootstrap interval of the mean; delta_V = V(truth) - V(misreport), "
-            "which Delta u equals up to execution when the pivot cancels. The paper reports mean Delta u for P1 and P4."
+            "Per variant over its runs with both profiles ok; a positive gain means the misreport paid. 'share > 0' is "
+            f"the share of runs with gain > 0, 'share pays' the share where the gain exceeds {PAY_TOL:g} of |u(truth)| "
+            "(beyond solver tolerance); the interval is a 95% BCa bootstrap interval of the mean; "
+            "gain_V = V(misreport) - V(truth), which the gain equals up to execution when the pivot cancels. "
+            "'paper mean' is the paper's mean Delta u = u(truth) - u(misreport) with its sign flipped (P1 and P4)."
         )
         study.add_table(save_summary(sv_display, study.out, "social_valuation", sv_title, sv_formats, sv_note))
-        study.add_table(save_summary(du_display, study.out, "delta_u", du_title, du_formats, du_note))
+        study.add_table(save_summary(du_display, study.out, "gain", du_title, du_formats, du_note))
         sv.to_csv(study.out / "social_valuation_raw.csv", index=False)
         if not settings.quiet:
             print(console_table(sv_display, sv_title, sv_formats))
             print(console_table(du_display, du_title, du_formats))
         if settings.figures:
             study.add_figure(
-                figures.save_figure(figures.delta_u_figure(per_run[per_run["ok"]]), study.out / "delta_u_hist.png"),
-                "Histograms of the misreporter's Delta u per variant",
+                figures.save_figure(figures.gain_figure(per_run[per_run["ok"]]), study.out / "gain_hist.png"),
+                "Histograms of the misreporter's gain relative to |u(truth)| per variant",
             )
             if n_common:
                 study.add_figure(
@@ -294,5 +300,5 @@ def run_montecarlo(
         study.log(
             f"{study.runner.computed} tasks computed, {study.runner.cached} from the store; results in {study.out}"
         )
-        tables = {"montecarlo": tidy, "runs": per_run, "social_valuation": sv, "delta_u": du}
+        tables = {"montecarlo": tidy, "runs": per_run, "social_valuation": sv, "gain": du}
         return study.result(tables, manifest)

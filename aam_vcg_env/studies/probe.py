@@ -65,8 +65,8 @@ def grid_multipliers(multiplier_range: Sequence[float], grid_size: int) -> list[
 
 def _profile_label(agent: int, lam: float, base: np.ndarray | None = None) -> str:
     if base is None or np.all(base == 1.0):
-        return "truthful" if lam == 1.0 else f"agent{agent + 1}:lambda={lam:.6g}"
-    return "profile" if lam == base[agent] else f"profile+agent{agent + 1}:lambda={lam:.6g}"
+        return "truthful" if lam == 1.0 else f"agent{agent}:lambda={lam:.6g}"
+    return "profile" if lam == base[agent] else f"profile+agent{agent}:lambda={lam:.6g}"
 
 
 def run_probe(

@@ -6,7 +6,7 @@ agent ``i`` reports ``lambda * theta_i`` while the others report their given mul
 
 - ``sweep.parquet`` (``.csv`` with ``--csv``): the tidy table, every agent of every run;
 - ``sweep_agent.csv`` / ``.md``: the swept agent per variant and multiplier (utility, its gain
-  over the truthful report ``delta_u``, true and reported cost, transfer, status);
+  over the truthful report ``gain = u(lambda) - u(1)``, true and reported cost, transfer, status);
 - ``sweep_utility.png``: utility, gain, true cost and transfer vs multiplier per variant, the
   truthful point marked;
 - with ``snapshot=LAMBDA``: ``snapshot/`` with the trajectory, corridor and mixing figures and
@@ -92,7 +92,7 @@ def run_sweep(
     problem = build_problem(spec, seed)
     n = problem.n_agents
     if agent is None:
-        agent = min(2, n - 1)  # the paper's misreporter (agent 3) when there is one
+        agent = min(2, n - 1)  # the paper's misreporter (its "agent 3") when there is one
     if not 0 <= agent < n:
         raise planners.ValidationError("agent", f"agent index {agent} outside 0..{n - 1} (0-based)")
     grid = parse_grid(multipliers) if isinstance(multipliers, str) else sorted({float(v) for v in multipliers})
@@ -116,9 +116,9 @@ def run_sweep(
         tidy = tidy_table("sweep", entries, results)
         study.add_data(write_table(tidy, study.out / "sweep.parquet", csv=settings.csv))
         table = agent_table(tidy, agent)
-        formats = {c: ",.1f" for c in ("utility", "delta_u", "true_cost", "reported_cost", "transfer")}
+        formats = {c: ",.1f" for c in ("utility", "gain", "true_cost", "reported_cost", "transfer")}
         formats["multiplier"] = ".4g"
-        title = f"Sweep of agent {agent + 1} on {problem.name} (others report {base})"
+        title = f"Sweep of agent {agent} on {problem.name} (others report {base})"
         study.add_table(save_summary(table, study.out, "sweep_agent", title, formats))
         if not settings.quiet:
             print(console_table(table, title, formats))
@@ -126,13 +126,13 @@ def run_sweep(
             figure = figures.sweep_figure(table, agent, title=f"{title} - {', '.join(variants)}")
             study.add_figure(
                 figures.save_figure(figure, study.out / "sweep_utility.png"),
-                f"Utility, gain over truth-telling, true cost and transfer of agent {agent + 1} vs its multiplier",
+                f"Utility, gain over truth-telling, true cost and transfer of agent {agent} vs its multiplier",
             )
             if snapshot is not None:
                 profile = list(base)
                 profile[agent] = float(snapshot)
                 task = Task.make(spec, variants[-1], profile, settings.options, seed)
-                study.snapshot(task, f"agent {agent + 1} reporting x{snapshot:g}, {variants[-1]}")
+                study.snapshot(task, f"agent {agent} reporting x{snapshot:g}, {variants[-1]}")
         manifest = study.finish(len({t.key for t in tasks}))
         study.log(
             f"{study.runner.computed} tasks computed, {study.runner.cached} from the store; results in {study.out}"
@@ -141,9 +141,9 @@ def run_sweep(
 
 
 def agent_table(tidy: pd.DataFrame, agent: int) -> pd.DataFrame:
-    """The swept agent's rows with ``delta_u = u(lambda) - u(1)`` per variant."""
+    """The swept agent's rows with ``gain = u(lambda) - u(1)`` per variant (positive: the misreport pays)."""
     rows = tidy[tidy["agent"] == agent].copy()
     truthful = rows[rows["multiplier"] == 1.0].set_index("variant")["utility"]
-    rows["delta_u"] = rows["utility"] - rows["variant"].map(truthful)
-    columns = ["variant", "multiplier", "utility", "delta_u", "true_cost", "reported_cost", "transfer", "status"]
+    rows["gain"] = rows["utility"] - rows["variant"].map(truthful)
+    columns = ["variant", "multiplier", "utility", "gain", "true_cost", "reported_cost", "transfer", "status"]
     return rows.sort_values(["variant", "multiplier"]).loc[:, columns].reset_index(drop=True)

@@ -17,7 +17,7 @@ tasks and the stored results, carrying everything needed to re-run the row alone
 ``multipliers``             JSON of the whole report profile (one multiplier per agent)
 ``deviator``                the agent whose report the study varies (missing: nobody)
 ``task_key``                the task's key in ``store.sqlite``
-``agent``                   0-based agent index (agent 1 of the paper is 0)
+``agent``                   0-based agent index (the paper numbers from 1: its agent 1 is our 0)
 ``is_deviator``             ``agent == deviator``
 ``multiplier``              the agent's ``lambda_Q`` (its report is ``lambda * theta``)
 ``multiplier_R``            the agent's ``lambda_R`` (equal to ``multiplier`` for scalar reports)

@@ -1,4 +1,4 @@
-"""The ``aam-vcg`` command line (DESIGN section 5): ``aam-vcg run``, its files and its errors.
+"""The ``aam-vcg`` command line (docs/design.md#public-surface): ``aam-vcg run``, its files and its errors.
 
 Most tests call :func:`aam_vcg_env.cli.main` in process (solvers stay cached); one runs the real
 ``python -m aam_vcg_env`` process to pin the exit status and the stderr line.
@@ -18,7 +18,7 @@ import planners
 from aam_vcg_env import cli
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
-COMPACT_FIGURES = ("trajectories.png", "corridor_agent2.png", "mixing.png")  # agent 2 reports x100
+COMPACT_FIGURES = ("trajectories.png", "corridor_agent1.png", "mixing.png")  # agent 1 (0-based) reports x100
 
 
 def assert_png(path: Path) -> None:
@@ -174,7 +174,7 @@ def test_subprocess_bad_multipliers(tmp_path):
 
 
 def test_default_run_writes_results_in_cwd(tmp_path, monkeypatch, capsys, nominal_run):
-    """``aam-vcg run`` with no options: paper-nominal, P4, agent 3 x100, into ./results/."""
+    """``aam-vcg run`` with no options: paper-nominal, P4, agent 2 x100, into ./results/."""
     monkeypatch.chdir(tmp_path)
     code = cli.main(["run"])
     out = capsys.readouterr().out
@@ -184,7 +184,7 @@ def test_default_run_writes_results_in_cwd(tmp_path, monkeypatch, capsys, nomina
     assert data["variant"] == "P4" and data["multipliers"] == [1.0, 1.0, 100.0]
     assert data["scenario"]["name"] == "paper-nominal"
     assert data["status"] == "ok" and data["central_calls"] == 17
-    for name in ("trajectories.png", "corridor_agent3.png", "mixing.png"):
+    for name in ("trajectories.png", "corridor_agent2.png", "mixing.png"):  # agent 2 reports x100
         assert_png(results / name)
     # the command computes what the API computes
     reference = nominal_run("P4")

@@ -199,7 +199,7 @@ SAMPLED_SAFETY = {"inter_sample_safety": False}
 
 
 def learned_distribution(variant: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """PPO as ``examples/ppo_probe.py`` trains it (agent 1 of compact(3) learns against truthful
+    """PPO as ``examples/ppo_probe.py`` trains it (agent 0 of compact(3) learns against truthful
     opponents, discrete grid, scaled rewards): the grid, the policy's probabilities and the exact
     utility of each grid point."""
     sb3 = pytest.importorskip("stable_baselines3")

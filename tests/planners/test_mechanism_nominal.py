@@ -1,4 +1,5 @@
-"""The paper's nominal case (agent 3 reports x100) under every variant (DESIGN sections 3 and 9).
+"""The paper's nominal case (agent 2 reports x100) under every variant
+(docs/design.md#variants, #the-nominal-case-seen-through-the-mechanism).
 
 Each variant runs once per session (``nominal_run``, shared across xdist workers).
 """
@@ -114,7 +115,7 @@ def test_transfers_are_charges(nominal_run, variant):
     zero within the pipeline's tolerance. (It was +169 under P4 and +185 under P2, 4e-7 of its pivot
     cost, under the paper's sampled-only safety; with the inter-sample default the run without it ends
     about 390 above the others' cost in ``y*``, 9e-7: a small credit, the local-optimum pivot of
-    DESIGN section 3.)"""
+    docs/design.md#transfers.)"""
     outcome = nominal_run(variant)
     assert np.all(outcome.transfer[1:] > 1e-5 * outcome.pivot_cost[1:]), outcome.transfer
     assert abs(outcome.transfer[0]) <= PIVOT_RTOL * outcome.pivot_cost[0], outcome.transfer
@@ -137,9 +138,9 @@ def test_p5_social_cost_not_above_p4(nominal_run):
 
 
 def test_corridor_variants_close_to_stage1(nominal_run):
-    """DESIGN section 9: on the nominal case P3, P4 and P5 differ from the Stage-1 costs (P2) by
-    about 1e-4 relative at most, and the corridor costs never exceed Stage 1's by more than tolerance
-    (the nominal trajectory is feasible in every corridor)."""
+    """On the nominal case P3, P4 and P5 differ from the Stage-1 costs (P2) by about 1e-4 relative at
+    most, and the corridor costs never exceed Stage 1's by more than tolerance (the nominal trajectory
+    is feasible in every corridor; docs/design.md#the-nominal-case-seen-through-the-mechanism)."""
     stage1 = nominal_run("P2").reported_cost
     for variant in ("P3", "P4", "P5"):
         reported = nominal_run(variant).reported_cost

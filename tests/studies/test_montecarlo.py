@@ -30,8 +30,8 @@ SV_COLUMNS = [
     "ok truthful/misreport",
 ]  # fmt: skip
 DU_COLUMNS = [
-    "variant", "runs", "mean", "median", "frac_negative", "share pays (> 1e-06 |u|)", "95% CI of mean", "min", "max",
-    "paper mean", "mean delta_V",
+    "variant", "runs", "mean", "median", "share > 0", "share pays (> 1e-06 |u|)", "95% CI of mean", "min", "max",
+    "paper mean", "mean gain_V",
 ]  # fmt: skip
 
 
@@ -70,9 +70,10 @@ def test_montecarlo_tables(study):
     assert len(runs) == RUNS * len(VARIANTS) and runs["ok"].all(), runs[["status_truthful", "status_misreport"]]
     liar = tidy[tidy["is_deviator"]].set_index(["run", "variant", "profile"])["utility"]
     for _, row in runs.iterrows():
-        expected = liar[(row["run"], row["variant"], "truthful")] - liar[(row["run"], row["variant"], "misreport")]
-        assert row["delta_u"] == expected
-        assert row["delta_V"] == row["social_valuation_truthful"] - row["social_valuation_misreport"]
+        # the misreport's gain, the sign of every gain in the package: > 0 when lying paid
+        expected = liar[(row["run"], row["variant"], "misreport")] - liar[(row["run"], row["variant"], "truthful")]
+        assert row["gain"] == expected
+        assert row["gain_V"] == row["social_valuation_misreport"] - row["social_valuation_truthful"]
     assert (runs.loc[runs["variant"] == "P1", ["transfer_truthful", "transfer_misreport"]] == 0).all().all()
 
     sv = pd.read_csv(out / "social_valuation.csv")
@@ -83,20 +84,21 @@ def test_montecarlo_tables(study):
     means = runs.groupby("variant")["social_valuation_truthful"].mean() / 1e8
     np.testing.assert_allclose(sv.set_index("variant")["truthful (x1e8)"], means[list(VARIANTS)], rtol=1e-12)
 
-    du = pd.read_csv(out / "delta_u.csv")
-    assert list(du.columns) == DU_COLUMNS and du["paper mean"].tolist() == [-2.4e5, 2.74e6]
+    du = pd.read_csv(out / "gain.csv")
+    # the paper's mean Delta u = u(truth) - u(misreport) (P1 -2.4e5, P4 2.74e6), in the gain's sign
+    assert list(du.columns) == DU_COLUMNS and du["paper mean"].tolist() == [2.4e5, -2.74e6]
     for variant, g in runs.groupby("variant"):
         row = du.set_index("variant").loc[variant]
-        assert row["mean"] == pytest.approx(g["delta_u"].mean(), rel=1e-12)
-        assert row["median"] == pytest.approx(g["delta_u"].median(), rel=1e-12)
-        assert row["frac_negative"] == pytest.approx((g["delta_u"] < 0).mean())
-        pays = g["delta_u"] < -1e-6 * g["utility_truthful"].abs()
+        assert row["mean"] == pytest.approx(g["gain"].mean(), rel=1e-12)
+        assert row["median"] == pytest.approx(g["gain"].median(), rel=1e-12)
+        assert row["share > 0"] == pytest.approx((g["gain"] > 0).mean())
+        pays = g["gain"] > 1e-6 * g["utility_truthful"].abs()
         assert row["share pays (> 1e-06 |u|)"] == pytest.approx(pays.mean())
-        assert row["mean delta_V"] == pytest.approx(g["delta_V"].mean(), rel=1e-12)
-    for name in ("social_valuation.md", "delta_u.md", "delta_u_hist.png", "social_valuation.png", "montecarlo.csv"):
+        assert row["mean gain_V"] == pytest.approx(g["gain_V"].mean(), rel=1e-12)
+    for name in ("social_valuation.md", "gain.md", "gain_hist.png", "social_valuation.png", "montecarlo.csv"):
         assert (out / name).is_file(), name
     assert not (out / "snapshot").exists()
-    assert "Average social valuation per variant" in stdout and "Delta u = u(truth) - u(misreport)" in stdout
+    assert "Average social valuation per variant" in stdout and "gain = u(misreport) - u(truth)" in stdout
 
 
 def test_rerun_of_a_finished_montecarlo_does_no_solver_work(study, monkeypatch, capsys):

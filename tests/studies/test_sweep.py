@@ -18,7 +18,7 @@ from planners.outcome import software_versions
 
 SWEEP = {"scenario": "compact", "n_agents": 2, "variants": ("P1", "P4"), "agent": 1, "multipliers": "LOGSPACE(-2,2,5)"}
 GRID = [0.01, 0.1, 1.0, 10.0, 100.0]
-AGENT_COLUMNS = ["variant", "multiplier", "utility", "delta_u", "true_cost", "reported_cost", "transfer", "status"]
+AGENT_COLUMNS = ["variant", "multiplier", "utility", "gain", "true_cost", "reported_cost", "transfer", "status"]
 
 
 class RunCounter:
@@ -57,7 +57,7 @@ def test_sweep_tables_have_the_documented_columns(first_sweep, sweep_dir):
     np.testing.assert_allclose(ok["utility"], -ok["true_cost"] - ok["transfer"], rtol=1e-9)
     assert (tidy.loc[tidy["variant"] == "P1", "transfer"] == 0).all()
     assert list(agent.columns) == AGENT_COLUMNS and len(agent) == 10
-    assert (agent.loc[agent["multiplier"] == 1.0, "delta_u"] == 0).all()
+    assert (agent.loc[agent["multiplier"] == 1.0, "gain"] == 0).all()
     for name in ("sweep.parquet", "sweep_agent.csv", "sweep_agent.md", "sweep_utility.png", "study.json"):
         assert (sweep_dir / name).is_file(), name
     pd.testing.assert_frame_equal(pd.read_parquet(sweep_dir / "sweep.parquet"), tidy)
@@ -115,13 +115,13 @@ def test_cli_sweep_writes_csv_figures_and_snapshot(tmp_path, capsys):
     ]  # fmt: skip
     assert cli.main(argv) == 0
     stdout = capsys.readouterr().out
-    assert "Sweep of agent 2 on compact-2" in stdout and "3 tasks (3 computed now, 0 from the store)" in stdout
+    assert "Sweep of agent 1 on compact-2" in stdout and "3 tasks (3 computed now, 0 from the store)" in stdout
     table = pd.read_csv(out / "sweep.csv")
     assert list(table.columns) == list(TIDY_COLUMNS) and len(table) == 3 * 2
     assert (out / "sweep_utility.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     gif = (out / "snapshot" / "allocation.gif").read_bytes()
     assert gif[:6] == b"GIF89a" and len(gif) > 10_000
-    for name in ("trajectories.png", "corridor_agent2.png", "mixing.png", "snapshot.json"):
+    for name in ("trajectories.png", "corridor_agent1.png", "mixing.png", "snapshot.json"):  # agent 1 swept
         assert (out / "snapshot" / name).is_file(), name
     figures = json.loads((out / "study.json").read_text())["figures"]
     assert [f["path"] for f in figures][-1] == "snapshot/allocation.gif"
