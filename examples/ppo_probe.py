@@ -9,10 +9,11 @@ utility of each (from the same cached outcomes) and the grid's exact best respon
 
 What to expect: under P1 (no transfers) overstating the weights pays. P4's Clarke pivot removes
 most of the gain but not all of it, because its allocation is a local optimum: on
-``paper-nominal`` the exact best response of agent 2 on the default grid under P4 is ``0.1``, not
-the truth (the gain is small beside ``|u|``). On ``compact`` with three agents the truth is the
-grid's best response of agent 0 under P4, and under P6, strategyproof by construction, no report
-beats the truth beyond the QP tolerance anywhere.
+``paper-nominal`` the exact best response of agent 2 on the default grid under P4 is an
+understatement, not the truth (``0.3162`` with the package's defaults when this was written, a
+gain of 434 or 9e-5 of ``|u|``), so PPO has a small real gain to find there. On ``compact`` with
+three agents the truth is agent 0's best response on the grid under P4 and under P6; under P6,
+strategyproof by construction, no report beats the truth beyond the QP tolerance anywhere.
 
     python examples/ppo_probe.py                      # paper-nominal, agent 2 (the paper's agent 3) learns, P4
     python examples/ppo_probe.py --variant P1 --scenario compact --agents 3 --learner 0
