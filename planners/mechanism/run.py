@@ -32,11 +32,11 @@ def run(
 
     Args:
         problem: the landing scenario (true types inside).
-        multipliers: report multipliers, ``(N,)`` (agent ``i`` reports ``lambda_i theta_i``) or
+        multipliers (array-like): report multipliers, ``(N,)`` (agent ``i`` reports ``lambda_i theta_i``) or
             ``(N, 2)`` per-term ``(lambda_Q, lambda_R)``.
         variant: one of :data:`planners.VARIANTS`.
         cache: solver cache (built solvers are reused across runs); a process-wide one if None.
-        **options: fields of :class:`planners.MechanismOptions`.
+        **options (Any): fields of :class:`planners.MechanismOptions`.
 
     Returns:
         An :class:`Outcome`; a solver failure is its ``status``, never an exception.
