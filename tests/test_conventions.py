@@ -69,8 +69,10 @@ def test_one_agent_numbering_in_the_run_table_the_probe_table_and_the_env(tmp_pa
         assert [i for i, m in enumerate(multipliers) if m != 1.0] == [labelled]
 
     # the sweep: --agent i sweeps agent i, and its title says so
-    out = cli_stdout(["sweep", "--scenario", "compact", "--agents", "2", "--variant", "P1", "--agent", str(LIAR),
-                      "--multipliers", "100", "--workers", "1", "--no-figures", "--out", str(tmp_path / "sweep")])  # fmt: skip
+    sweep = ["sweep", "--scenario", "compact", "--agents", "2", "--variant", "P1", "--agent", str(LIAR)]
+    out = cli_stdout(
+        [*sweep, "--multipliers", "100", "--workers", "1", "--no-figures", "--out", str(tmp_path / "sweep")]
+    )
     assert f"Sweep of agent {LIAR} on compact-2" in out
     agent = pd.read_csv(tmp_path / "sweep" / "sweep_agent.csv")
     assert agent.loc[agent["multiplier"] == 100, "utility"].item() == pytest.approx(
