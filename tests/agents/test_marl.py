@@ -1,7 +1,7 @@
 """Every agent learns at once (:mod:`agents.marl`): SuperSuit conversion, SB3 vector-env checks, PPO end to end.
 
 Every test runs the fast ``compact`` scenario; the slow test (``-m slow``) checks where the learned
-multipliers go under P1 (above 1) and P4 (near 1), with the band measured beforehand (README,
+multipliers go under P1 (above 1) and P4 (near 1), with the band measured beforehand (docs/rl.md,
 "Every agent learns at once").
 """
 
@@ -133,7 +133,7 @@ def test_learned_multipliers_move_under_p1_and_stay_near_one_under_p4(variant, l
 
 
 def test_marl_example_takes_the_mechanism_flags():
-    """``examples/marl_ppo.py --sampled-safety`` (how the README's MARL table is reproduced) reaches the env."""
+    """``examples/marl_ppo.py --sampled-safety`` (how docs/rl.md's MARL table is reproduced) reaches the env."""
     import importlib.util
     from pathlib import Path
 

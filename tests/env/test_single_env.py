@@ -191,10 +191,10 @@ def test_ppo_runs_on_the_real_environment():
 
 #: PPO steps of the learning test: 512 one-shot episodes (the grid's 9 runs are cached, so this is
 #: 9 mechanism runs plus PPO's updates); at 256 steps the measured policy already put 0.99 of its
-#: mass on the side the README states, with the seed below
+#: mass on the side docs/rl.md states, with the seed below
 PPO_STEPS = 512
 #: the learning tests plan with the paper's sampled-only safety: they pin incentives, not safety, their
-#: numbers were measured that way (README), and planning between the samples doubles every step's cost
+#: numbers were measured that way (docs/rl.md), and planning between the samples doubles every step's cost
 SAMPLED_SAFETY = {"inter_sample_safety": False}
 
 
@@ -224,7 +224,7 @@ def learned_distribution(variant: str) -> tuple[np.ndarray, np.ndarray, np.ndarr
 
 @pytest.mark.slow
 def test_ppo_learns_to_overstate_under_p1_and_to_tell_the_truth_under_p4():
-    """The README's claim, measured: on compact(3), PPO learns ``lambda > 1`` under P1 (no transfers:
+    """docs/rl.md's claim, measured: on compact(3), PPO learns ``lambda > 1`` under P1 (no transfers:
     overstating pays) and stays near 1 under P4 (the Clarke pivot makes truth the best report).
     Measured at 1,024 steps: probability 0.999 on ``lambda = 100`` under P1, 1.000 on 1 under P4."""
     grid, probs, utilities = learned_distribution("P1")
