@@ -13,6 +13,12 @@ misreports x100 as in the paper's nominal case, and for each variant asked for:
   ``N`` when P4 is benched too;
 - ``stage1_s`` / ``stage2_s`` / ``final_s`` / ``pivot_s`` / ``execution_s``: medians of the
   per-stage wall times of those runs;
+- ``critical_path_s``: the wall time of the run with a worker per pipeline (``N + 1`` workers, e.g.
+  ``pipelines="ray"`` on a cluster): ``max(allocation_s, pipeline_max_s) + dispatch_s +
+  execution_s``, from the timed runs' own timings: ``allocation_s`` the allocation's wall time,
+  ``pipeline_max_s`` the slowest leave-one-out pipeline's (each timed where it ran), ``dispatch_s``
+  the measured round trip of one pipeline's arguments and result through a warm spawned worker
+  (0 for P1 and P6, whose pivots stay in the calling process);
 - ``agent_qp_s``: median of one agent-level execution QP;
 - ``stage1_iterations``: median SCP (or IPOPT) iterations over every Stage-1 solve of those runs
   (the allocation's and the leave-one-out ones); ``fallbacks``: IPOPT fallbacks (of the SCP Stage
@@ -34,12 +40,15 @@ from __future__ import annotations
 import datetime as dt
 import json
 import math
+import multiprocessing
 import os
 import platform
 import re
 import resource
 import statistics
+import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -66,6 +75,10 @@ class BenchRow:
     final_s: float
     pivot_s: float
     execution_s: float
+    allocation_s: float
+    pipeline_max_s: float
+    dispatch_s: float
+    critical_path_s: float
     agent_qp_s: float
     baseline_stage1_s: float
     stage1_sampled_s: float
@@ -138,6 +151,11 @@ def bench_agents(
     counts = solve_counts([r for o in outcomes for r in o.solver_records])
     iterations, ipopt_fallbacks, elastic_qps, qp_retries = counts
     peak = peak_rss_mb()
+    allocation_s = timings.get("allocation_s", np.nan)
+    pipeline_max_s = timings.get("pipeline_max_s", 0.0)
+    # a transfer-free variant (P1) and P6 (pivots on the range in this process) dispatch nothing
+    dispatches = planners.VARIANT_SPECS[variant].transfers and not planners.VARIANT_SPECS[variant].in_range
+    dispatch_s = dispatch_overhead_s(outcomes[0], problem, lam, variant) if dispatches else 0.0
 
     weights = [
         reported_weights(a, m) for a, m in zip(problem.agents, as_report_multipliers(lam, n_agents), strict=True)
@@ -166,6 +184,10 @@ def bench_agents(
         final_s=timings.get("final_s", np.nan),
         pivot_s=timings.get("pivot_s", np.nan),
         execution_s=timings.get("execution_s", np.nan),
+        allocation_s=allocation_s,
+        pipeline_max_s=pipeline_max_s,
+        dispatch_s=dispatch_s,
+        critical_path_s=max(allocation_s, pipeline_max_s) + dispatch_s + timings.get("execution_s", np.nan),
         agent_qp_s=_median(qp_seconds),
         baseline_stage1_s=baseline_s,
         stage1_sampled_s=sampled_s,
@@ -182,6 +204,24 @@ def bench_agents(
         paper_central_s=paper[0],
         paper_agent_s=paper[1],
     )
+
+
+def _echo(payload):
+    return payload
+
+
+def dispatch_overhead_s(outcome: planners.Outcome, problem, lam, variant: str, repeats: int = 3) -> float:
+    """The round trip of one leave-one-out pipeline through a warm spawned worker, without the work:
+    its arguments there and a result of an allocation's size back (median of ``repeats``)."""
+    payload = (problem, lam, 0, variant, planners.MechanismOptions(), outcome.allocation)
+    with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        pool.submit(_echo, None).result()  # start the worker
+        times = []
+        for _ in range(repeats):
+            started = time.perf_counter()
+            pool.submit(_echo, payload).result()
+            times.append(time.perf_counter() - started)
+    return _median(times)
 
 
 def machine_info() -> dict:

@@ -20,11 +20,13 @@ from planners.variants import VARIANT_SPECS
 PivotMode = Literal["pipeline", "best"]
 LooGuess = Literal["cold", "allocation", "reference"]
 Stage1Solver = Literal["ipopt", "scp"]
+Pipelines = Literal["processes", "ray"]
 
 PIVOT_MODES: tuple[str, ...] = get_args(PivotMode)
 LOO_GUESSES: tuple[str, ...] = get_args(LooGuess)
 QP_BACKENDS: tuple[str, ...] = get_args(QpBackend)
 STAGE1_SOLVERS: tuple[str, ...] = get_args(Stage1Solver)
+PIPELINES: tuple[str, ...] = get_args(Pipelines)
 
 
 def check_orders_setting(setting) -> None:
@@ -78,6 +80,12 @@ class MechanismOptions:
             builds its own solvers once and keeps them; the numbers are identical. The workers are
             spawned (a script that asks for them needs the usual ``if __name__ == "__main__":``
             guard) and shut down at exit or by :func:`planners.mechanism.pools.shutdown_pools`.
+        pipelines: where the leave-one-out pipelines run: ``"processes"`` (default: in this
+            process, or a local pool of ``workers`` processes) or ``"ray"`` (one Ray task per
+            pipeline, on the cluster ``ray.init()`` reaches: the one ``RAY_ADDRESS`` names, else a
+            local Ray instance started for it, of ``workers`` CPUs or, with ``workers=1``, every
+            core). Each Ray worker keeps its built
+            solvers; the numbers are identical to ``workers=1``. Needs ``pip install "aam-vcg-env[ray]"``.
         inter_sample_safety: enforce safety *between* the samples too (default ``True``;
             docs/reliability.md). Stage 1 keeps the nominal continuous-time curves ``2r + delta``
             apart (and ``r + delta`` from the obstacles) with one separating direction per
@@ -112,6 +120,7 @@ class MechanismOptions:
     tie_break: float = 1e-6
     stage1_solver: Stage1Solver = "scp"
     workers: int = 1
+    pipelines: Pipelines = "processes"
     inter_sample_safety: bool = True
     continuous_safety: bool | None = None
     stage1_max_iter: int = NLP_MAX_ITER

@@ -106,3 +106,4 @@ class Transfers:
     messages: tuple[str, ...]
     records: tuple[SolveRecord, ...]
     seconds: float
+    pipeline_seconds: tuple[float, ...] = ()  # each leave-one-out pipeline's wall time, where it ran

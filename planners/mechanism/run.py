@@ -59,13 +59,15 @@ def run(
 
     true_weights = [(a.Q, a.Qf, a.R) for a in problem.agents]
     reported = [reported_weights(a, lam[i]) for i, a in enumerate(problem.agents)]
-    loo_futures = submit_leave_one_out(problem, reported, variant, opts)  # None unless workers > 1
+    loo_futures = submit_leave_one_out(problem, reported, variant, opts)  # None unless they run elsewhere
     spec = VARIANT_SPECS[variant]
+    allocation_started = time.perf_counter()
     if spec.in_range:  # the allocation over the scenario's reference range (planners.mechanism.strategyproof)
         allocation = allocate_in_range(problem, reported, reference_range(problem, opts, cache), opts, cache)
     else:
         allocation = allocate(problem, reported, variant, opts, cache)
     timings = {f"{k}_s": v for k, v in allocation.timings.items()}
+    timings["allocation_s"] = time.perf_counter() - allocation_started
     n = problem.n_agents
     if not allocation.ok:
         for future in loo_futures or ():
@@ -85,6 +87,9 @@ def run(
             tr.records,
         )
         timings["pivot_s"] = tr.seconds
+        # the slowest leave-one-out pipeline (its wall time where it ran): with a worker per
+        # pipeline, the run's critical path is the longer of it and the allocation
+        timings["pipeline_max_s"] = max(tr.pipeline_seconds, default=0.0)
 
     exec_started = time.perf_counter()
     if not spec.corridors:  # no corridor: agents fly the Stage-1 reference

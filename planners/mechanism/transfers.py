@@ -11,12 +11,13 @@ feasible candidate), giving ``t_i < 0``; ``pivot="best"`` takes the lower of the
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 import numpy as np
 
 from planners.cache import MechanismCache, default_cache
 from planners.mechanism.allocation import allocate, merged
-from planners.mechanism.pools import worker_pool
+from planners.mechanism.pools import submit
 from planners.mechanism.strategyproof import allocate_in_range, reference_range
 from planners.options import MechanismOptions
 from planners.problem import Problem, Weights
@@ -47,8 +48,15 @@ def leave_one_out(
     :data:`planners.stage1.passing_orders.RETRY_ORDERS` further nearest orders before giving up. Each
     order's start is its documented guess (``"cold"``) or the reduced problem's public-reference
     Stage 1 from it (``"reference"``, :mod:`planners.stage1.reference_starts`). All of them depend on the
-    scenario only, so the pivot ignores ``agent``'s report.
+    scenario only, so the pivot ignores ``agent``'s report. The run's wall time, where it ran, is its
+    ``timings["pipeline"]``.
     """
+    started = time.perf_counter()
+    run = _leave_one_out(problem, weights, agent, variant, options, cache, allocation)
+    return replace(run, timings={**run.timings, "pipeline": time.perf_counter() - started})
+
+
+def _leave_one_out(problem, weights, agent, variant, options, cache, allocation) -> Allocation:
     loo_weights = [w for j, w in enumerate(weights) if j != agent]
     cache = cache if cache is not None else default_cache()
     reduced = problem.without(agent)
@@ -83,23 +91,30 @@ def submit_leave_one_out(problem: Problem, weights: Weights, variant: str, optio
     variant (P6), whose pivots are a few QPs on the range this process holds).
     """
     spec = VARIANT_SPECS[variant]
-    if options.workers <= 1 or options.loo_guess == "allocation" or problem.n_agents < 2:
+    if not dispatched(options) or options.loo_guess == "allocation" or problem.n_agents < 2:
         return None
     if not spec.transfers or spec.in_range:
         return None
-    pool = worker_pool(options.workers)
     # each worker process uses its own process-wide solver cache; results are identical
-    return [pool.submit(leave_one_out, problem, weights, i, variant, options) for i in range(problem.n_agents)]
+    return [
+        submit(leave_one_out, options.workers, options.pipelines, problem, weights, i, variant, options)
+        for i in range(problem.n_agents)
+    ]
+
+
+def dispatched(options: MechanismOptions) -> bool:
+    """Whether the leave-one-out pipelines leave this process (a pool of ``workers > 1``, or Ray)."""
+    return options.workers > 1 or options.pipelines == "ray"
 
 
 def _leave_one_out_runs(problem, weights, allocation, variant, options, cache, futures) -> list[Allocation]:
     n = problem.n_agents
     if futures is not None:
         return [f.result() for f in futures]
-    if options.workers <= 1 or VARIANT_SPECS[variant].in_range:
+    if not dispatched(options) or VARIANT_SPECS[variant].in_range:
         return [leave_one_out(problem, weights, i, variant, options, cache, allocation) for i in range(n)]
-    pool = worker_pool(options.workers)
-    futures = [pool.submit(leave_one_out, problem, weights, i, variant, options, None, allocation) for i in range(n)]
+    args = (variant, options, None, allocation)
+    futures = [submit(leave_one_out, options.workers, options.pipelines, problem, weights, i, *args) for i in range(n)]
     return [f.result() for f in futures]
 
 
@@ -141,6 +156,6 @@ def clarke_pivot_transfers(
             source.append("pipeline")
     transfer = np.array([np.sum(np.delete(allocation.reported_cost, i)) for i in range(n)]) - pivot
     status = Status.PIVOT_FAILED if "fallback" in source else Status.OK
-    return Transfers(
-        pivot, transfer, tuple(source), calls, status, tuple(messages), tuple(records), time.perf_counter() - started
-    )
+    seconds = time.perf_counter() - started
+    walls = tuple(float(loo.timings.get("pipeline", np.nan)) for loo in runs)
+    return Transfers(pivot, transfer, tuple(source), calls, status, tuple(messages), tuple(records), seconds, walls)

@@ -47,6 +47,12 @@ def test_report_rows_carry_the_pinned_keys(two_agent_report):
     assert row["fallbacks"] == row["ipopt_fallbacks"] + row["elastic_qps"] >= 0 and row["qp_retries"] >= 0
     # the quality guard beside the timing: the fast Stage 1 within 0.1 % of the Opti baseline or better
     assert row["stage1_objective_gap"] <= 1e-3
+    # the critical path with a worker per pipeline: the longer of the allocation and the slowest pipeline
+    assert 0 < row["pipeline_max_s"] <= row["pivot_s"] and 0 < row["allocation_s"] < row["mechanism_s"]
+    assert 0 < row["dispatch_s"] < 1.0
+    assert row["critical_path_s"] == pytest.approx(
+        max(row["allocation_s"], row["pipeline_max_s"]) + row["dispatch_s"] + row["execution_s"]
+    )
     assert {"machine", "date", "repetitions"} <= set(two_agent_report)
     assert two_agent_report["repetitions"] == 1
     assert two_agent_report["paper_table_I"]["3"]["central_s"] == PAPER_TABLE_I[3][0]
