@@ -20,11 +20,13 @@ from planners.variants import VARIANT_SPECS
 PivotMode = Literal["pipeline", "best"]
 LooGuess = Literal["cold", "allocation", "reference"]
 Stage1Solver = Literal["ipopt", "scp", "lifted"]
+Pipelines = Literal["processes", "ray"]
 
 PIVOT_MODES: tuple[str, ...] = get_args(PivotMode)
 LOO_GUESSES: tuple[str, ...] = get_args(LooGuess)
 QP_BACKENDS: tuple[str, ...] = get_args(QpBackend)
 STAGE1_SOLVERS: tuple[str, ...] = get_args(Stage1Solver)
+PIPELINES: tuple[str, ...] = get_args(Pipelines)
 
 
 def check_orders_setting(setting) -> None:
@@ -81,6 +83,12 @@ class MechanismOptions:
             builds its own solvers once and keeps them; the numbers are identical. The workers are
             spawned (a script that asks for them needs the usual ``if __name__ == "__main__":``
             guard) and shut down at exit or by :func:`planners.mechanism.pools.shutdown_pools`.
+        pipelines: where the leave-one-out pipelines run: ``"processes"`` (default: in this
+            process, or a local pool of ``workers`` processes) or ``"ray"`` (one Ray task per
+            pipeline, on the cluster ``ray.init()`` reaches: the one ``RAY_ADDRESS`` names, else a
+            local Ray instance started for it, of ``workers`` CPUs or, with ``workers=1``, every
+            core). Each Ray worker keeps its built
+            solvers; the numbers are identical to ``workers=1``. Needs ``pip install "aam-vcg-env[ray]"``.
         inter_sample_safety: enforce safety *between* the samples too (default ``True``;
             docs/reliability.md). Stage 1 keeps the nominal continuous-time curves ``2r + delta``
             apart (and ``r + delta`` from the obstacles) with one separating direction per
@@ -88,11 +96,11 @@ class MechanismOptions:
             execution) keeps the three Bezier control points of each interval inside a halfspace
             split of that interval, so the executed trajectories are separated in continuous time,
             not only at the samples. ``False`` is the paper's sampled-only semantics (separation
-            and clearance at the samples, as DESIGN section 3 states the safety constraints), kept
+            and clearance at the samples, as the paper states the safety constraints), kept
             for reproducing the paper: its plans can dip below ``2r`` and ``r`` between samples
-            (0.594 m and 0.279 m on ``paper-nominal``). The default was ``False`` until issue 13
-            ("safety by default means safety between the samples too"); DESIGN section 6 asks for
-            this default (the check over the whole executed path, the sampled-only one an option).
+            (0.594 m and 0.279 m on ``paper-nominal``). The default was ``False`` in the package's
+            first versions (``CHANGELOG.md``); ``docs/design.md#safety-between-the-samples`` says why
+            it is ``True`` (the check covers the whole executed path, the sampled-only one is an option).
         continuous_safety: whether the continuous-time margins are part of the safety verdict
             (``safe``, status ``unsafe``); ``None`` (default) follows ``inter_sample_safety``, so by
             default an ``ok`` outcome is certified over the whole executed path. The margins are
@@ -115,6 +123,7 @@ class MechanismOptions:
     tie_break: float = 1e-6
     stage1_solver: Stage1Solver = "scp"
     workers: int = 1
+    pipelines: Pipelines = "processes"
     inter_sample_safety: bool = True
     continuous_safety: bool | None = None
     stage1_max_iter: int = NLP_MAX_ITER
