@@ -138,9 +138,11 @@ class CentralLifted:
             )
             return Stage1Result(fallback.trajectories, fallback.objective, record)
         trajectories = TrajectorySet(*self.layout.split(point.z))
+        # the coarse phase's notes ("2 elastic QPs", ...) stay in the record (the bench counts them)
+        notes = coarse.record.return_status.removeprefix("coarse_finished").strip(" ()")
         status = (
             f"converged ({coarse.record.iterations} coarse SCP iterations, {report.iterations} IPOPT iterations "
-            f"in {report.solves} solves, {report.items} items, KKT {report.kkt:.1e})"
+            f"in {report.solves} solves, {report.items} items, KKT {report.kkt:.1e}{', ' + notes if notes else ''})"
         )
         iterations = coarse.record.iterations + report.iterations
         record = SolveRecord("stage1", True, status, iterations, time.perf_counter() - started)
