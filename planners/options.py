@@ -73,12 +73,13 @@ class MechanismOptions:
             than the cold ones, lower ones where measured).
         qp_backend: ``"piqp"`` (default) or ``"ipopt"`` for every corridor QP.
         tie_break: weight of the Stage-2 / P5 tie-break relative to the scaled cost.
-        stage1_solver: ``"scp"`` (default: sequential convex QPs with tangent halfspaces,
-            :mod:`planners.stage1.scp`; falls back to IPOPT from the same guess if a QP fails or
-            it does not settle), ``"lifted"`` (the SCP's coarse phase, then IPOPT on the lifted NLP
+        stage1_solver: ``"lifted"`` (default: the SCP's coarse phase, then IPOPT on the lifted NLP
             over the trajectories and one separating direction per item, to its KKT point,
-            :mod:`planners.stage1.fine`; the plain SCP when that fails) or ``"ipopt"`` (the NLP
-            directly); measurements in docs/performance.md.
+            :mod:`planners.stage1.fine`; the plain SCP when that fails), ``"scp"`` (sequential
+            convex QPs with tangent halfspaces to their end, :mod:`planners.stage1.scp`, which can
+            stop above the lifted NLP's KKT point where an edge contact's forces are unbalanced)
+            or ``"ipopt"`` (the NLP directly). ``"scp"`` and ``"lifted"`` fall back to IPOPT from
+            the same guess if their QPs fail; measurements in docs/performance.md.
         workers: processes for the leave-one-out pipelines (1: in this process). Each worker
             builds its own solvers once and keeps them; the numbers are identical. The workers are
             spawned (a script that asks for them needs the usual ``if __name__ == "__main__":``
@@ -121,7 +122,7 @@ class MechanismOptions:
     loo_guess: LooGuess = "cold"
     qp_backend: QpBackend = "piqp"
     tie_break: float = 1e-6
-    stage1_solver: Stage1Solver = "scp"
+    stage1_solver: Stage1Solver = "lifted"
     workers: int = 1
     pipelines: Pipelines = "processes"
     inter_sample_safety: bool = True

@@ -134,9 +134,9 @@ def test_a_run_whose_stage1_retries_a_fine_step_is_ok(compact_run):
     """The whole mechanism with every Stage 1 (the allocation's and each leave-one-out run's) stalling
     on its first fine QP: ok, each Stage 1 says so, and the numbers are the unstalled run's to the
     SCP's own tolerance."""
-    reference = compact_run("P4")
+    reference = compact_run("P4", stage1_solver="scp")
     cache = StallingFineCache()
-    outcome = planners.run(reference.problem, [1.0, 100.0], "P4", cache=cache)
+    outcome = planners.run(reference.problem, [1.0, 100.0], "P4", cache=cache, stage1_solver="scp")
     assert outcome.status is planners.Status.OK, outcome.message
     stage1 = [r for r in outcome.solver_records if r.stage == "stage1"]
     assert len(stage1) == 1 + outcome.n_agents
