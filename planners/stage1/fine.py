@@ -121,6 +121,8 @@ class CentralLifted:
     def solve(self, problem: Problem, weights, guess: TrajectorySet) -> Stage1Result:
         """Stage 1 from ``guess``: coarse SCP, lifted phase; the plain SCP when the lifted phase fails."""
         started = time.perf_counter()
+        if self.rows.size == 0:  # no pair or obstacle items (one agent in open space): one convex QP, exact
+            return self.scp.solve(problem, weights, guess)
         coarse = self.scp.solve(problem, weights, guess, coarse_only=True)
         end = self.scp.coarse_end
         if end is None:  # the coarse phase itself failed: its result says how
