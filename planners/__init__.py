@@ -8,7 +8,7 @@ from planners.errors import ValidationError
 from planners.mechanism.run import run
 from planners.options import MechanismOptions
 from planners.outcome import SCHEMA, Outcome, check_outcome_identities
-from planners.problem import AgentSpec, Dynamics, Obstacle, Problem, as_report_multipliers
+from planners.problem import AgentSpec, Dynamics, MovingObstacle, Obstacle, Problem, as_report_multipliers
 from planners.safety import SafetyReport, check_safety
 from planners.serialization import problem_from_dict, problem_to_dict
 from planners.status import STATUS_CODES, Status, status_code
@@ -22,6 +22,7 @@ __all__ = [
     "AgentSpec",
     "Dynamics",
     "MechanismOptions",
+    "MovingObstacle",
     "Obstacle",
     "Outcome",
     "Problem",

@@ -174,6 +174,45 @@ class Obstacle:
 
 
 @dataclass(frozen=True, eq=False)
+class MovingObstacle:
+    """Another aircraft of the problem's radius ``r`` on a known trajectory: a committed aircraft of a
+    stream (:mod:`planners.streams`), whose plan no stage of this problem may change.
+
+    ``states (S+1, 4)`` are its states ``c_k = [px, py, vx, vy]`` at the problem's steps
+    ``k = 0..S`` (``S >= 1``, at most the horizon). It is in the airspace at those steps and has
+    left it after step ``S`` (a landed aircraft leaves at its landing step). Between two samples its
+    centre follows the quadratic Bezier curve with control points ``C^0 = c_k``,
+    ``C^1 = c_k + dt/2 v_k``, ``C^2 = c_{k+1}`` (exact when the states satisfy the zero-order-hold
+    dynamics, as an executed trajectory does). Every stage keeps an agent as far from it as from
+    another agent (:mod:`planners.geometry.margins`): ``2r + delta`` in Stage 1, ``2 r_c`` from the
+    centre in the corridors (its corridor radius and the agent's), ``2r`` in the safety check; and
+    between the samples too when inter-sample safety is on. ``label`` names it in messages.
+    """
+
+    states: np.ndarray
+    label: str = ""
+
+    def __post_init__(self) -> None:
+        try:
+            arr = np.array(self.states, dtype=float)
+        except (TypeError, ValueError, OverflowError) as exc:
+            raise ValidationError("states", f"not numeric ({exc})") from None
+        if arr.ndim != 2 or arr.shape[1] != STATE_DIM or arr.shape[0] < 2:
+            raise ValidationError("states", f"expected shape (S+1, {STATE_DIM}) with S >= 1, got {arr.shape}")
+        object.__setattr__(self, "states", _frozen_array(arr, "states", arr.shape))
+        if np.any(np.abs(self.states[:, :2]) > POSITION_LIMIT):
+            raise ValidationError("states", f"a position outside |x|, |y| <= {POSITION_LIMIT:g} m")
+        if np.any(np.abs(self.states[:, 2:]) > SPEED_LIMIT):
+            raise ValidationError("states", f"a velocity outside |vx|, |vy| <= {SPEED_LIMIT:g} m/s")
+        object.__setattr__(self, "label", str(self.label))
+
+    @property
+    def last_step(self) -> int:
+        """``S``: the last step at which it is in the airspace."""
+        return self.states.shape[0] - 1
+
+
+@dataclass(frozen=True, eq=False)
 class AgentSpec:
     """One aircraft: start ``x0``, goal state, landing step ``L_i`` and true type ``theta_i``.
 
@@ -237,6 +276,9 @@ class Problem:
         separation_margin: ``delta``, extra distance Stage 1 keeps so that the nominal
             positions satisfy ``d_ij >= 2r`` strictly after solver tolerance.
         name: a label carried into outcomes.
+        horizon_steps: the horizon ``T`` when pinned (``None``: the latest landing step).
+        moving_obstacles: aircraft on known trajectories (:class:`MovingObstacle`), kept clear of
+            with the pairwise margins; empty for a batch problem.
     """
 
     agents: tuple[AgentSpec, ...]
@@ -246,10 +288,12 @@ class Problem:
     separation_margin: float = 1e-3
     name: str = "custom"
     horizon_steps: int | None = None
+    moving_obstacles: tuple[MovingObstacle, ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "agents", tuple(self.agents))
         object.__setattr__(self, "obstacles", tuple(self.obstacles))
+        object.__setattr__(self, "moving_obstacles", tuple(self.moving_obstacles))
         if len(self.agents) < 1:
             raise ValidationError("agents", "at least one agent is required")
         radius = finite_number(self.radius, "radius", minimum=0.0, strict=True, maximum=LENGTH_LIMIT)
@@ -272,6 +316,7 @@ class Problem:
         for i, agent in enumerate(self.agents):
             self._check_agent(i, agent)
         self._check_pairs()
+        self._check_moving()
 
     # -- validation ---------------------------------------------------------------------------
     def _check_memory(self) -> None:
@@ -337,6 +382,41 @@ class Problem:
                             f"agents[{i}].{label}",
                             f"overlaps agents[{j}].{label}: distance {dist:.3g} m < "
                             f"2*radius + separation_margin = {min_gap:.3g} m",
+                        )
+
+    def _check_moving(self) -> None:
+        """Each moving obstacle within the horizon, and no agent pinned (at its start, step 0, or at
+        its goal, steps ``>= L_i``) within ``2r + delta`` of one."""
+        min_gap = 2 * self.radius + self.separation_margin
+        for j, moving in enumerate(self.moving_obstacles):
+            if not isinstance(moving, MovingObstacle):
+                raise ValidationError(
+                    f"moving_obstacles[{j}]", f"must be a MovingObstacle, got {type(moving).__name__}"
+                )
+            if moving.last_step > self.horizon:
+                raise ValidationError(
+                    f"moving_obstacles[{j}].states",
+                    f"{moving.last_step + 1} states reach beyond the horizon T = {self.horizon} (at most T + 1)",
+                )
+            positions = moving.states[:, :2]
+            for i, agent in enumerate(self.agents):
+                start = float(np.linalg.norm(agent.x0[:2] - positions[0]))
+                if start < min_gap:
+                    raise ValidationError(
+                        f"agents[{i}].x0",
+                        f"within {start:.3g} m of moving_obstacles[{j}] at step 0 "
+                        f"(2*radius + separation_margin = {min_gap:.3g} m)",
+                    )
+                held = positions[agent.landing_step :]
+                if len(held):
+                    gap = np.linalg.norm(held - agent.goal[:2], axis=-1)
+                    k = int(np.argmin(gap))
+                    if gap[k] < min_gap:
+                        raise ValidationError(
+                            f"agents[{i}].goal",
+                            f"moving_obstacles[{j}] comes within {gap[k]:.3g} m of it at step "
+                            f"{agent.landing_step + k}, after the landing step {agent.landing_step} "
+                            f"(2*radius + separation_margin = {min_gap:.3g} m)",
                         )
 
     # -- derived quantities -------------------------------------------------------------------

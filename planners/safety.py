@@ -23,6 +23,11 @@ again quadratic Bezier curves (control points subtract). For every pair and inte
   cubic is monotone; each sign change is bracketed and bisected to machine precision. Fully
   vectorized, about 5 microseconds per interval.
 
+**Moving obstacles** (aircraft on known trajectories, :class:`planners.problem.MovingObstacle`)
+are checked like another agent while they are in the airspace: ``||p_i,k - c_m,k|| >= 2r`` at
+their steps and over their intervals (``min_moving_separation`` and its ``_continuous`` and
+``_certified`` forms; inf without moving obstacles).
+
 ``min_separation_continuous`` and ``min_obstacle_clearance_continuous`` are the exact minima;
 ``*_certified`` the hull bounds (``certified <= continuous <= sampled`` always holds). The
 continuous-time margins are always reported; they enter the verdict ``safe`` only with
@@ -39,6 +44,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planners.geometry.bezier import bezier_control_points, bezier_min_norm, hull_distance
+from planners.geometry.traffic import moving_control_points, moving_positions
 from planners.problem import Problem
 
 SAFETY_TOLERANCE = 1e-6  # metres (and m/s, m/s^2): solver tolerance allowed on every check
@@ -53,6 +59,8 @@ class SafetyReport:
     The ``*_continuous`` fields are the same minima over continuous time (exact for the double
     integrator), the ``*_certified`` fields their convex-hull lower bounds; ``continuous`` says
     whether the continuous-time margins were part of the verdict ``safe``.
+    ``min_moving_separation`` (and its forms) is ``min ||p_i,k - c_m,k||`` against the moving
+    obstacles while they are present (required ``>= 2r``; inf without any).
     """
 
     min_separation: float
@@ -68,6 +76,9 @@ class SafetyReport:
     min_separation_certified: float = float("nan")
     min_obstacle_clearance_certified: float = float("nan")
     continuous: bool = False
+    min_moving_separation: float = float("inf")
+    min_moving_separation_continuous: float = float("inf")
+    min_moving_separation_certified: float = float("inf")
 
 
 def continuous_margins(problem: Problem, states: np.ndarray) -> tuple[float, float, float, float]:
@@ -88,6 +99,23 @@ def continuous_margins(problem: Problem, states: np.ndarray) -> tuple[float, flo
         clear = float((bezier_min_norm(relative) - rho[None, :, None]).min())
         clear_lb = float((hull_distance(relative) - rho[None, :, None]).min())
     return sep, clear, sep_lb, clear_lb
+
+
+def moving_margins(problem: Problem, states: np.ndarray) -> tuple[float, float, float]:
+    """``(sampled, continuous, certified)`` minimum distance from the agents' ``states (N, T+1, 4)``
+    to the moving obstacles while they are present (inf without moving obstacles)."""
+    if not problem.moving_obstacles or not states.shape[0]:
+        return float("inf"), float("inf"), float("inf")
+    centres, present = moving_positions(problem)  # (M, T+1, 2)
+    dist = np.linalg.norm(states[:, None, :, :2] - centres[None], axis=-1)  # (N, M, T+1)
+    sampled = float(np.where(present[None], dist, np.inf).min())
+    points, inside = moving_control_points(problem)  # (M, T, 3, 2), (M, T)
+    relative = bezier_control_points(states, problem.dynamics.dt)[:, None] - points[None]  # (N, M, T, 3, 2)
+    mask = np.broadcast_to(inside[None], relative.shape[:3])
+    if not mask.any():
+        return sampled, float("inf"), float("inf")
+    chosen = relative[mask]
+    return sampled, float(bezier_min_norm(chosen).min()), float(hull_distance(chosen).min())
 
 
 # -- sampled geometry ------------------------------------------------------------------------------
@@ -125,13 +153,15 @@ def check_safety(
     if not (np.all(np.isfinite(states)) and np.all(np.isfinite(controls))):
         nan = float("nan")
         return SafetyReport(
-            nan, nan, nan, nan, nan, nan, False, ("trajectory contains NaN",), nan, nan, nan, nan, continuous
-        )
+            nan, nan, nan, nan, nan, nan, False, ("trajectory contains NaN",), nan, nan, nan, nan, continuous,
+            nan, nan, nan,
+        )  # fmt: skip
     dyn, r = problem.dynamics, problem.radius
     positions = states[..., :2]
     min_sep = pairwise_min_distance(positions)
     clearance = obstacle_clearance(problem, positions)
     sep_c, clear_c, sep_lb, clear_lb = continuous_margins(problem, states)
+    moving, moving_c, moving_lb = moving_margins(problem, states)
     max_speed = float(np.abs(states[..., 2:]).max())
     max_control = float(np.abs(controls).max()) if controls.size else 0.0
     predicted = states[:, :-1] @ dyn.A.T + controls @ dyn.B.T
@@ -149,6 +179,10 @@ def check_safety(
         violations.append(f"continuous-time pairwise distance {sep_c:.6g} m < 2r = {2 * r:g} m between samples")
     if continuous and not clear_c >= r - tol:
         violations.append(f"continuous-time obstacle clearance {clear_c:.6g} m < r = {r:g} m between samples")
+    if not moving >= 2 * r - tol:
+        violations.append(f"distance to a moving obstacle {moving:.6g} m < 2r = {2 * r:g} m")
+    if continuous and not moving_c >= 2 * r - tol:
+        violations.append(f"continuous-time distance to a moving obstacle {moving_c:.6g} m < 2r = {2 * r:g} m")
     if not max_speed <= dyn.v_max + tol:
         violations.append(f"speed {max_speed:.6g} m/s > v_max = {dyn.v_max:g}")
     if not max_control <= dyn.u_max + tol:
@@ -171,4 +205,7 @@ def check_safety(
         sep_lb,
         clear_lb,
         continuous,
+        moving,
+        moving_c,
+        moving_lb,
     )

@@ -17,13 +17,18 @@ from typing import Any
 import numpy as np
 
 from planners.errors import ValidationError
-from planners.problem import AgentSpec, Dynamics, Obstacle, Problem
+from planners.problem import AgentSpec, Dynamics, MovingObstacle, Obstacle, Problem
 
 #: the keys of a scenario mapping, of each of its agents, of an agent's P6 reference and of each obstacle
-SCENARIO_KEYS = ("name", "dt", "radius", "v_max", "u_max", "separation_margin", "obstacles", "agents", "horizon_steps")
+SCENARIO_KEYS = (
+    "name", "dt", "radius", "v_max", "u_max", "separation_margin", "obstacles", "agents", "horizon_steps",
+    "moving_obstacles",
+)  # fmt: skip
 AGENT_KEYS = ("x0", "goal", "landing_step", "Q", "Qf", "R", "reference")
 REFERENCE_KEYS = ("Q", "Qf", "R")
 OBSTACLE_KEYS = ("center", "radius")
+#: the keys of each moving obstacle (an aircraft on a known trajectory)
+MOVING_OBSTACLE_KEYS = ("states", "label")
 
 
 def _check_keys(data, known: tuple[str, ...], where: str) -> None:
@@ -50,8 +55,9 @@ def scenario_digest(problem: Problem, **extra: Any) -> str:
 
 
 def problem_to_dict(problem: Problem) -> dict[str, Any]:
-    """Everything needed to rebuild ``problem``, as JSON-ready lists and numbers."""
-    return {
+    """Everything needed to rebuild ``problem``, as JSON-ready lists and numbers (``moving_obstacles``
+    only when it has some)."""
+    data = {
         "name": problem.name,
         "dt": problem.dynamics.dt,
         "radius": problem.radius,
@@ -74,6 +80,9 @@ def problem_to_dict(problem: Problem) -> dict[str, Any]:
         ],
         "horizon_steps": problem.horizon_steps,
     }
+    if problem.moving_obstacles:
+        data["moving_obstacles"] = [{"states": m.states.tolist(), "label": m.label} for m in problem.moving_obstacles]
+    return data
 
 
 def _reference_to_dict(reference) -> dict[str, Any]:
@@ -162,6 +171,14 @@ def problem_from_dict(data: Mapping[str, Any], allow_unknown_keys: bool = False)
             )
         except ValidationError as exc:
             raise ValidationError(f"obstacles[{j}].{exc.field.split('.')[-1]}", exc.reason) from None
+    moving = []
+    for j, spec in enumerate(_sequence(data.get("moving_obstacles", []), "moving_obstacles")):
+        check_keys(spec, MOVING_OBSTACLE_KEYS, f"moving_obstacles[{j}].")
+        where = f"moving_obstacles[{j}]."
+        try:
+            moving.append(MovingObstacle(states=_field(spec, "states", where), label=spec.get("label", "")))
+        except ValidationError as exc:
+            raise ValidationError(f"{where}{exc.field.split('.')[-1]}", exc.reason) from None
     return Problem(
         agents=tuple(agents),
         dynamics=Dynamics(dt=data.get("dt", 0.1), v_max=data.get("v_max", 10.5), u_max=data.get("u_max", 22.5)),
@@ -170,6 +187,7 @@ def problem_from_dict(data: Mapping[str, Any], allow_unknown_keys: bool = False)
         separation_margin=data.get("separation_margin", 1e-3),
         name=str(data.get("name", "custom")),
         horizon_steps=data.get("horizon_steps"),
+        moving_obstacles=tuple(moving),
     )
 
 

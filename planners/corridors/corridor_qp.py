@@ -12,7 +12,8 @@ With ``inter_sample=True`` (``MechanismOptions.inter_sample_safety``) every inte
 adds, for the Bezier control points ``P^0 = p_k, P^1 = p_k + dt/2 v_k, P^2 = p_{k+1}``,
 
          n~_ab,k' P^m - g^m_ab,k mu_ab,k <= s^m_ab,k - r_c     (m = 0, 1, 2, b != a)
-         m~_ao,k' P^m >= m~_ao,k' c_o + rho_o + r_c
+         m~_ao,k' P^m >= o^m_ao,k          (o^m = m~' c_o + rho_o + r_c; per control point
+                                             for a moving obstacle, :mod:`planners.geometry.halfspaces`)
 
 with the inter-sample directions, anchors and gaps of :mod:`planners.geometry.halfspaces`: the whole
 curve of each interval stays on agent ``a``'s side of a split plane that moves with the nominal
@@ -73,7 +74,7 @@ class CorridorData:
     interval_offset: np.ndarray | None = None  # (n_others, T, 3), s^m - r_c
     interval_gap: np.ndarray | None = None  # (n_others, T, 3)
     interval_obstacle_normal: np.ndarray | None = None  # (n_obs, T, 2)
-    interval_obstacle_offset: np.ndarray | None = None  # (n_obs, T)
+    interval_obstacle_offset: np.ndarray | None = None  # (n_obs, T, 3), one per control point
 
     @classmethod
     def for_agent(cls, halfspaces: Halfspaces, agent: int) -> CorridorData:
@@ -123,7 +124,7 @@ class CorridorQP:
         i_offset = blocks.vector("interval_offset", 3 * n_b * n_i)
         i_gap = blocks.vector("interval_gap", 3 * n_b * n_i)
         i_obs_normal = blocks.points("interval_obstacle_normal", 2, n_o * n_i)
-        i_obs_offset = blocks.vector("interval_obstacle_offset", n_o * n_i)
+        i_obs_offset = blocks.vector("interval_obstacle_offset", 3 * n_o * n_i)
         mu_fixed = blocks.vector("mixing", n_b * (T + 1) if fixed else 0)
 
         def mu_of(k: int, b: int) -> ca.SX:
@@ -156,8 +157,8 @@ class CorridorQP:
                     pair_rows.append(row)
             for o in range(n_o):
                 col = o * T + k
-                for point in points:
-                    obstacle_rows.append(ca.dot(i_obs_normal[:, col], point) - i_obs_offset[col])
+                for m, point in enumerate(points):
+                    obstacle_rows.append(ca.dot(i_obs_normal[:, col], point) - i_obs_offset[3 * col + m])
         g += pair_rows + obstacle_rows
         n_dyn = 4 * T
         lbg = np.concatenate([np.zeros(n_dyn), np.full(len(pair_rows), -np.inf), np.zeros(len(obstacle_rows))])

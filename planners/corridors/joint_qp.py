@@ -8,7 +8,8 @@
 
 With ``inter_sample=True`` both agents of every pair also keep the three Bezier control points
 of each interval on their side of the moving split plane, and every agent its control points
-outside the obstacles (the inter-sample rows of :mod:`planners.geometry.halfspaces`).
+outside the obstacles (the inter-sample rows of :mod:`planners.geometry.halfspaces`, one offset per
+control point: a moving obstacle's differ).
 
 It is the social optimum over the corridors of this Stage 1, so its reported social cost is
 never above P4's (whose reconciled split is one feasible point). The tie-break ``w`` (tiny)
@@ -83,7 +84,7 @@ class JointCorridorQP:
         i_anchor = blocks.vector("interval_anchor", 3 * n_p * n_i)
         i_gap = blocks.vector("interval_gap", 3 * n_p * n_i)
         i_obs_normal = blocks.points("interval_obstacle_normal", 2, n * n_o * n_i)
-        i_obs_offset = blocks.vector("interval_obstacle_offset", n * n_o * n_i)
+        i_obs_offset = blocks.vector("interval_obstacle_offset", 3 * n * n_o * n_i)
         mu_all = select(z, mu_idx)
         objective = cost_scale * cost + (tie_break * ca.sumsqr(mu_all - 0.5) if n_p else 0)
 
@@ -125,7 +126,7 @@ class JointCorridorQP:
                 for o in range(n_o):
                     col = (i * n_o + o) * T + k
                     for m in range(3):
-                        rows.append(ca.dot(i_obs_normal[:, col], points[i][m]) - i_obs_offset[col])
+                        rows.append(ca.dot(i_obs_normal[:, col], points[i][m]) - i_obs_offset[3 * col + m])
                         lo.append(0.0)
                         hi.append(np.inf)
         g += rows

@@ -41,6 +41,17 @@ the mixing bounds ``[r_c/d_eff, 1 - r_c/d_eff]`` with ``d_eff = min(d_k, g^0, g^
 the nominal trajectory feasible for every reconciled split, as without the option.
 
 The rows use the corridor radius ``r_c = r + delta / 4`` (:mod:`planners.geometry.margins`).
+
+**Moving obstacles** (:class:`planners.problem.MovingObstacle`, :mod:`planners.geometry.traffic`)
+follow the static obstacles in the obstacle rows, as obstacles ``n_obs, n_obs + 1, ...``. A moving
+obstacle is another aircraft whose corridor is its own known trajectory, so agent ``a`` keeps the
+distance of two corridors, ``2 r_c``, from its centre ``c_k``: at step ``k`` with
+``m = (p_a - c_k) / ||p_a - c_k||`` from the nominal position, ``m' p >= m' c_k + 2 r_c``; between
+samples, with ``m`` the best separating direction of ``Pbar_a^j - C^j`` (the obstacle's control
+points), ``m' P_a^j >= m' C^j + 2 r_c`` for ``j = 0, 1, 2``: one offset per control point (a static
+obstacle's three offsets are equal). Where the obstacle is absent (it has left the airspace) its row
+is ``0' p >= -1``, always true, so every problem of one shape shares one solver. Stage 1 keeps the
+nominal ``2r + delta`` from it, so the nominal fits these rows with the slack it has in the pair rows.
 """
 
 from __future__ import annotations
@@ -50,8 +61,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from planners.geometry.bezier import bezier_control_points, separating_direction
-from planners.geometry.margins import corridor_radius
+from planners.geometry.margins import corridor_gap, corridor_radius
+from planners.geometry.traffic import moving_control_points, moving_positions
 from planners.problem import Problem
+
+#: the offset of an absent moving obstacle's row ``0' p >= ABSENT_OFFSET``: always satisfied
+ABSENT_OFFSET = -1.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -62,15 +77,16 @@ class Halfspaces:
         normal: ``(N, N, T+1, 2)``, ``n_ab`` (zero on the diagonal).
         anchor: ``(N, N, T+1)``, ``s_ab = n_ab' p_a``.
         gap: ``(N, N, T+1)``, ``d_ab`` (symmetric).
-        obstacle_normal: ``(N, n_obs, T+1, 2)``, ``m_ao``.
-        obstacle_offset: ``(N, n_obs, T+1)``, ``m_ao' c_o + rho_o + r_c``.
+        obstacle_normal: ``(N, n_obs, T+1, 2)``, ``m_ao`` (the static obstacles, then the moving ones).
+        obstacle_offset: ``(N, n_obs, T+1)``, ``m_ao' c_o + rho_o + r_c`` (moving: ``m' c_k + 2 r_c``).
         radius: the corridor radius ``r_c``.
         interval_normal: ``(N, N, T, 2)``, the inter-sample direction ``n`` of interval ``k``
             (``None`` without inter-sample rows; then so are the other ``interval_*`` fields).
         interval_anchor: ``(N, N, T, 3)``, ``s^m = n'Pbar_a^m``.
         interval_gap: ``(N, N, T, 3)``, ``g^m = n'(Pbar_b^m - Pbar_a^m)`` (symmetric).
         interval_obstacle_normal: ``(N, n_obs, T, 2)``.
-        interval_obstacle_offset: ``(N, n_obs, T)``, ``m'c_o + rho_o + r_c``.
+        interval_obstacle_offset: ``(N, n_obs, T, 3)``, ``m'c_o + rho_o + r_c`` per control point
+            (moving: ``m'C^j + 2 r_c``).
     """
 
     normal: np.ndarray
@@ -158,6 +174,10 @@ def build_halfspaces(problem: Problem, positions: np.ndarray, states: np.ndarray
     dist = np.linalg.norm(to_agent, axis=-1)
     obstacle_normal = to_agent / np.where(dist > 0, dist, 1.0)[..., None]
     obstacle_offset = np.einsum("aokc,oc->aok", obstacle_normal, centers) + rho[None, :, None] + r_c
+    if problem.moving_obstacles:
+        moving_normal, moving_offset = _moving_rows(problem, positions)
+        obstacle_normal = np.concatenate([obstacle_normal, moving_normal], axis=1)
+        obstacle_offset = np.concatenate([obstacle_offset, moving_offset], axis=1)
     if states is None:
         return Halfspaces(normal, anchor, gap, obstacle_normal, obstacle_offset, r_c)
     ctrl = bezier_control_points(states, problem.dynamics.dt)  # (N, T, 3, 2)
@@ -168,8 +188,34 @@ def build_halfspaces(problem: Problem, positions: np.ndarray, states: np.ndarray
     to_agent = ctrl[:, None] - centers[None, :, None, None, :]  # [a, o] = Pbar_a - c_o
     i_obs_normal = separating_direction(to_agent)
     i_obs_offset = np.einsum("aokc,oc->aok", i_obs_normal, centers) + rho[None, :, None] + r_c
+    i_obs_offset = np.repeat(i_obs_offset[..., None], 3, axis=-1)  # one offset per control point
+    if problem.moving_obstacles:
+        moving_normal, moving_offset = _moving_interval_rows(problem, ctrl)
+        i_obs_normal = np.concatenate([i_obs_normal, moving_normal], axis=1)
+        i_obs_offset = np.concatenate([i_obs_offset, moving_offset], axis=1)
     interval = (i_normal, i_anchor, i_gap, i_obs_normal, i_obs_offset)
     return Halfspaces(normal, anchor, gap, obstacle_normal, obstacle_offset, r_c, *interval)
+
+
+def _moving_rows(problem: Problem, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(normal (N, M, T+1, 2), offset (N, M, T+1))`` of the moving obstacles' rows at the samples:
+    ``m' p >= m' c_k + 2 r_c`` with ``m`` towards the nominal position, ``0' p >= -1`` where absent."""
+    centres, present = moving_positions(problem)  # (M, T+1, 2), (M, T+1)
+    to_agent = positions[:, None] - centres[None]  # [a, m] = p_a - c_m
+    dist = np.linalg.norm(to_agent, axis=-1)
+    normal = np.where(present[None, ..., None], to_agent / np.where(dist > 0, dist, 1.0)[..., None], 0.0)
+    offset = np.einsum("amkc,mkc->amk", normal, centres) + corridor_gap(problem)
+    return normal, np.where(present[None], offset, ABSENT_OFFSET)
+
+
+def _moving_interval_rows(problem: Problem, ctrl: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(normal (N, M, T, 2), offset (N, M, T, 3))`` of the moving obstacles' inter-sample rows:
+    ``m' P_a^j >= m' C^j + 2 r_c`` with ``m`` the best separating direction of the nominal
+    ``Pbar_a^j - C^j``, ``0' P >= -1`` where absent."""
+    points, present = moving_control_points(problem)  # (M, T, 3, 2), (M, T)
+    normal = np.where(present[None, ..., None], separating_direction(ctrl[:, None] - points[None]), 0.0)
+    offset = np.einsum("amkc,mkjc->amkj", normal, points) + corridor_gap(problem)
+    return normal, np.where(present[None, ..., None], offset, ABSENT_OFFSET)
 
 
 def nominal_margins(halfspaces: Halfspaces, states: np.ndarray, dt: float) -> tuple[float, float]:
@@ -189,7 +235,7 @@ def nominal_margins(halfspaces: Halfspaces, states: np.ndarray, dt: float) -> tu
     if halfspaces.inter_sample:
         ctrl = bezier_control_points(states, dt)
         slack = np.einsum("aokc,akmc->aokm", halfspaces.interval_obstacle_normal, ctrl)
-        obstacle = min(obstacle, float((slack - halfspaces.interval_obstacle_offset[..., None]).min()))
+        obstacle = min(obstacle, float((slack - halfspaces.interval_obstacle_offset).min()))
     return gap, obstacle
 
 

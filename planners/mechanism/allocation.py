@@ -25,6 +25,7 @@ from planners.corridors.joint_qp import JointCorridorQP, JointShape
 from planners.cost import trajectory_cost
 from planners.geometry.halfspaces import Halfspaces, build_halfspaces, nominal_margins, reconcile_mixing
 from planners.geometry.margins import corridor_gap
+from planners.geometry.traffic import obstacle_count
 from planners.options import MechanismOptions
 from planners.problem import Problem, Weights
 from planners.results import AgentPlan, Allocation, SolveRecord, TrajectorySet
@@ -42,7 +43,7 @@ from planners.variants import VARIANT_SPECS
 def corridor_solver(problem: Problem, cache: MechanismCache, profile: str, options: MechanismOptions, fixed: bool):
     """The agent-level corridor QP of ``problem``'s shape and QP ``profile`` from ``cache`` (``fixed``:
     ``mu`` a parameter)."""
-    dims = (problem.horizon, problem.n_agents - 1, len(problem.obstacles), problem.dynamics.dt, profile)
+    dims = (problem.horizon, problem.n_agents - 1, obstacle_count(problem), problem.dynamics.dt, profile)
     return cache.solver(CorridorQP, CorridorShape(*dims, options.inter_sample_safety, options.qp_max_iter, fixed))
 
 
@@ -189,7 +190,7 @@ def solve_joint_qp(
     :data:`planners.solvers.settings.JOINT_QP_CHAIN`), the solver from ``cache``."""
 
     def solve(profile: str):
-        dims = (problem.n_agents, problem.horizon, len(problem.obstacles), problem.dynamics.dt, profile)
+        dims = (problem.n_agents, problem.horizon, obstacle_count(problem), problem.dynamics.dt, profile)
         shape = JointShape(*dims, options.inter_sample_safety, options.qp_max_iter)
         return cache.solver(JointCorridorQP, shape).solve(
             problem, weights, halfspaces, nominal, options.bounded_mixing, options.tie_break

@@ -18,7 +18,12 @@ for every ``t``. Obstacles likewise with ``R^m = P_i^m - c_o`` and ``rho_o + r +
 also the nominal margins the inter-sample corridor rows (:mod:`planners.geometry.halfspaces`) need to
 contain the nominal trajectory for every bounded split.
 
-The solver is built once per shape ``(N, T, n_obstacles, dt)`` and reused: weights, goals
+**Moving obstacles** (:class:`planners.problem.MovingObstacle`) are kept ``2r + delta`` away like
+another agent while they are in the airspace: ``||p_i,k - c_m,k||^2 >= (2r + delta)^2`` at their
+steps, or the halfspace rows above with ``Q^j = P_i^j - C^j`` (their control points) on their
+intervals; their points are a parameter block, their presence (``CentralShape.moving``) is shape.
+
+The solver is built once per shape ``(N, T, n_obstacles, dt, ...)`` and reused: weights, goals
 and obstacle data are parameters; starts, landing and limits are variable bounds.
 """
 
@@ -32,6 +37,7 @@ import numpy as np
 
 from planners.cost import trajectory_cost
 from planners.geometry.margins import obstacle_clearances, separation_distance
+from planners.geometry.traffic import moving_control_points, moving_positions
 from planners.problem import Dynamics, Problem
 from planners.results import SolveRecord, Stage1Result, TrajectorySet
 from planners.solvers.bounds import trajectory_bounds
@@ -51,6 +57,7 @@ class CentralShape:
     dt: float
     inter_sample: bool = False
     max_iter: int = NLP_MAX_ITER
+    moving: tuple[int, ...] = ()  # the last present step S_m of every moving obstacle
 
 
 #: keeps the norm in the inter-sample rows differentiable at zero (the rows keep it >= 2r)
@@ -64,7 +71,20 @@ def _halfspace_rows(points: list[ca.SX], distance) -> list[ca.SX]:
     return [ca.dot(q, mid) - distance * norm for q in points]
 
 
-def central_values(problem: Problem, weights, cost_scale: float) -> dict[str, object]:
+def _moving_values(problem: Problem, inter_sample: bool) -> np.ndarray:
+    """The moving obstacles' points in the order of the block ``moving_points``: per moving obstacle,
+    its centre at steps ``1..S_m``, or its three control points on intervals ``0..S_m-1``."""
+    if not problem.moving_obstacles:
+        return np.zeros((0, 2))
+    if inter_sample:
+        points, present = moving_control_points(problem)
+        return np.concatenate([points[m, present[m]].reshape(-1, 2) for m in range(len(points))])
+    centres, present = moving_positions(problem)
+    present[:, 0] = False  # the start is a bound, as for the pairs
+    return np.concatenate([centres[m, present[m]] for m in range(len(centres))])
+
+
+def central_values(problem: Problem, weights, cost_scale: float, inter_sample: bool = False) -> dict[str, object]:
     """The values of the NLP's parameter blocks for ``problem`` with reported ``weights``."""
     values: dict[str, object] = {}
     for i, agent in enumerate(problem.agents):
@@ -72,6 +92,7 @@ def central_values(problem: Problem, weights, cost_scale: float) -> dict[str, ob
     values["obstacle_centers"] = np.array([o.center for o in problem.obstacles]).reshape(-1, 2)
     values["obstacle_clearances"] = obstacle_clearances(problem)
     values["pair_distance"] = separation_distance(problem)
+    values["moving_points"] = _moving_values(problem, inter_sample)
     values["cost_scale"] = cost_scale
     return values
 
@@ -113,6 +134,10 @@ class CentralNLP:
         clearances = blocks.vector("obstacle_clearances", shape.n_obstacles)
         pair_distance = blocks.vector("pair_distance", 1)
         cost_scale = blocks.vector("cost_scale", 1)
+        last = shape.moving
+        count = sum(3 * S for S in last) if shape.inter_sample else sum(last)
+        moving_points = blocks.points("moving_points", 2, count)
+        column = np.cumsum([0, *(3 * S if shape.inter_sample else S for S in last)])  # each one's first point
         dyn = Dynamics(dt=shape.dt)
 
         g, lbg = [], []
@@ -132,6 +157,10 @@ class CentralNLP:
                         relative = [p - centers[:, o] for p in points[i]]
                         g.extend(_halfspace_rows(relative, clearances[o]))
                         lbg.append(np.zeros(3))
+                    for m in (m for m, S in enumerate(last) if k < S):
+                        fixed = [moving_points[:, column[m] + 3 * k + j] for j in range(3)]
+                        g.extend(_halfspace_rows([p - c for p, c in zip(points[i], fixed, strict=True)], pair_distance))
+                        lbg.append(np.zeros(3))
         else:
             for k in range(1, T + 1):
                 p = [select(z, s_idx[i, k, :2]) for i in range(n)]
@@ -141,6 +170,9 @@ class CentralNLP:
                         lbg.append([0.0])
                     for o in range(shape.n_obstacles):
                         g.append(ca.sumsqr(p[i] - centers[:, o]) - clearances[o] ** 2)
+                        lbg.append([0.0])
+                    for m in (m for m, S in enumerate(last) if k <= S):
+                        g.append(ca.sumsqr(p[i] - moving_points[:, column[m] + k - 1]) - pair_distance**2)
                         lbg.append([0.0])
         g = ca.vertcat(*g)
         self._lbg = np.concatenate([np.asarray(v, dtype=float) for v in lbg])
@@ -161,7 +193,7 @@ class CentralNLP:
     ) -> Stage1Result:
         """Solve for ``problem`` with reported ``weights[i] = (Q~, Qf~, R~)`` from ``guess``."""
         lbz, ubz, z0, cost_scale = central_start(self.layout, problem, weights, guess)
-        params = self.parameters.pack(central_values(problem, weights, cost_scale))
+        params = self.parameters.pack(central_values(problem, weights, cost_scale, self.shape.inter_sample))
         started = time.perf_counter()
         sol = self._solver(x0=z0, p=params, lbx=lbz, ubx=ubz, lbg=self._lbg, ubg=self._ubg)
         seconds = time.perf_counter() - started

@@ -80,7 +80,7 @@ class CentralSCP:
         self.shape = shape
         self.settings = settings = settings or SCPSettings()
         self.layout = TrajectoryLayout(shape.n_agents, shape.horizon)
-        self.rows = SeparationRows(self.layout, shape.n_obstacles, shape.dt, shape.inter_sample)
+        self.rows = SeparationRows(self.layout, shape.n_obstacles, shape.dt, shape.inter_sample, shape.moving)
         qp = {"max_iter": SCP_QP_MAX_ITER, "reg_lower_limit": PIQP_REGULARIZATION_FLOOR, "kkt": settings.kkt}
         self._coarse_qp = PiqpQP(settings.coarse_eps, **qp)
         self._fine_qp = PiqpQP(settings.fine_eps, **qp)

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 from planners.cache import MechanismCache
+from planners.geometry.traffic import moving_steps
 from planners.options import MechanismOptions
 from planners.problem import Problem, Weights
 from planners.results import Stage1Result, TrajectorySet
@@ -28,11 +29,12 @@ def solve_stage1(
     fails (the record then says ``ipopt after scp: ...``).
     """
     dims = (problem.n_agents, problem.horizon, len(problem.obstacles), problem.dynamics.dt)
-    inter_sample = options.inter_sample_safety
-    shape = CentralShape(*dims, inter_sample=inter_sample, max_iter=options.stage1_max_iter)
+    inter_sample, moving = options.inter_sample_safety, moving_steps(problem)
+    shape = CentralShape(*dims, inter_sample=inter_sample, max_iter=options.stage1_max_iter, moving=moving)
     start = guess if guess is not None else TrajectorySet(*initial_guess(problem))
     if options.stage1_solver == "scp":
-        result = cache.solver(CentralSCP, CentralShape(*dims, inter_sample=inter_sample)).solve(problem, weights, start)
+        scp_shape = CentralShape(*dims, inter_sample=inter_sample, moving=moving)
+        result = cache.solver(CentralSCP, scp_shape).solve(problem, weights, start)
         if result.record.success:
             return result
         # IPOPT starts where SCP stopped (its last feasible iterate, or the guess when it had

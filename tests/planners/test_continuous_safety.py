@@ -208,7 +208,7 @@ def interval_row_values(outcome: planners.Outcome, states: np.ndarray, mixing: n
             rhs = hs.interval_anchor[a, b] + mixing[a, b, :-1, None] * hs.interval_gap[a, b] - hs.radius
             worst = max(worst, float((lhs - rhs).max()))
         lhs = np.einsum("okc,kmc->okm", hs.interval_obstacle_normal[a], ctrl[a])
-        worst = max(worst, float((hs.interval_obstacle_offset[a][..., None] - lhs).max()))
+        worst = max(worst, float((hs.interval_obstacle_offset[a] - lhs).max()))  # one offset per control point
     return worst
 
 
