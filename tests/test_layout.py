@@ -184,7 +184,15 @@ ROOM_IMPORTS = {
     "planners/stage1": (*CORE, "planners.geometry", "planners.solvers", "planners.stage1"),
     "planners/corridors": (*CORE, "planners.geometry", "planners.solvers", "planners.corridors"),
     "planners/baselines": (*CORE, "planners.geometry", "planners.solvers"),
-    "planners/scenarios": ("planners.errors", "planners.problem", "planners.serialization", "planners.scenarios"),
+    "planners/scenarios": (
+        "planners.errors",
+        "planners.problem",
+        "planners.serialization",
+        "planners.scenarios",
+        "planners.streams.data",
+    ),  # fmt: skip
+    # stream data is scenario data: what the stream files and families build
+    "planners/streams/data.py": ("planners.errors", "planners.problem", "planners.serialization"),
     "planners/outcome.py": (*CORE, "planners.safety"),
     **{module.replace(".", "/") + ".py": CORE for module in CORE if module.count(".") == 1},
 }
@@ -211,7 +219,7 @@ def planner_imports(path: Path) -> set[str]:
 
 
 def test_every_planner_module_is_in_a_room():
-    free = {"planners/__init__.py", "planners/mechanism"}
+    free = {"planners/__init__.py", "planners/mechanism", "planners/streams"}  # streams: rounds of the mechanism
     rooms = set(ROOM_IMPORTS) | free
     homeless = [
         str(path.relative_to(ROOT))

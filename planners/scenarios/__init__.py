@@ -5,7 +5,9 @@ family, a compact test case, and scenario files.
 object (``make_world`` / ``reset_world``, :mod:`.registry`); ``sample(rng, ...)`` draws one Monte
 Carlo scenario and ``montecarlo_case(seed)`` applies the whole Monte Carlo protocol;
 ``load(path)`` / ``save(problem, path)`` read and write scenario files (JSON, or YAML by
-extension) with the fields of the outcome JSON's ``scenario`` block. Nothing here imports gym.
+extension) with the fields of the outcome JSON's ``scenario`` block. Streams of arriving aircraft
+(:mod:`.stream`): ``get_stream(name, **kw)`` (``paper-stream``, ``compact-stream`` or a stream
+file), ``load_stream`` / ``save_stream``. Nothing here imports gym.
 """
 
 from planners.scenarios.compact import compact
@@ -41,8 +43,22 @@ from planners.scenarios.registry import (
     names,
     parse_name,
 )
+from planners.scenarios.stream import (
+    STREAMS,
+    compact_stream,
+    get_stream,
+    load_stream,
+    paper_stream,
+    save_stream,
+)
 
 __all__ = [
+    "STREAMS",
+    "compact_stream",
+    "get_stream",
+    "load_stream",
+    "paper_stream",
+    "save_stream",
     "MONTECARLO_RANGES",
     "NOMINAL_MISREPORT",
     "NOMINAL_MISREPORTER",

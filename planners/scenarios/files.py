@@ -17,34 +17,40 @@ def is_scenario_file(name: str | Path) -> bool:
     return Path(name).suffix.lower() in SUFFIXES
 
 
+def read_mapping(path: str | Path, what: str = "scenario"):
+    """The data of a JSON or YAML file (by extension); unreadable or malformed files are a
+    :class:`ValidationError` naming ``what`` (the file's kind: ``scenario``, ``stream``)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValidationError(what, f"file not found: {path}")
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValidationError(what, f"cannot read {path} ({exc})") from None
+    if path.suffix.lower() in (".yaml", ".yml"):
+        import yaml
+
+        try:
+            return yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            reason = " ".join(str(exc).split())
+            raise ValidationError(what, f"{path} is not valid YAML ({reason})") from None
+        except RecursionError:
+            raise ValidationError(what, f"{path} is nested too deeply to be a {what}") from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ValidationError(what, f"{path} is not valid JSON ({exc})") from None
+    except RecursionError:
+        raise ValidationError(what, f"{path} is nested too deeply to be a {what}") from None
+
+
 def load(path: str | Path, allow_unknown_keys: bool = False) -> Problem:
     """Read a scenario file (JSON or YAML); an outcome JSON also works (its ``scenario`` block). An
     unknown key is an error naming it and the nearest known one, unless ``allow_unknown_keys``
     (:func:`planners.problem_from_dict`)."""
     path = Path(path)
-    if not path.is_file():
-        raise ValidationError("scenario", f"file not found: {path}")
-    try:
-        text = path.read_text()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ValidationError("scenario", f"cannot read {path} ({exc})") from None
-    if path.suffix.lower() in (".yaml", ".yml"):
-        import yaml
-
-        try:
-            data = yaml.safe_load(text)
-        except yaml.YAMLError as exc:
-            reason = " ".join(str(exc).split())
-            raise ValidationError("scenario", f"{path} is not valid YAML ({reason})") from None
-        except RecursionError:
-            raise ValidationError("scenario", f"{path} is nested too deeply to be a scenario") from None
-    else:
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise ValidationError("scenario", f"{path} is not valid JSON ({exc})") from None
-        except RecursionError:
-            raise ValidationError("scenario", f"{path} is nested too deeply to be a scenario") from None
+    data = read_mapping(path, "scenario")
     if isinstance(data, dict) and isinstance(data.get("scenario"), dict):
         data = data["scenario"]  # an outcome JSON: its scenario block
     try:
