@@ -50,7 +50,8 @@ distance of two corridors, ``2 r_c``, from its centre ``c_k``: at step ``k`` wit
 samples, with ``m`` the best separating direction of ``Pbar_a^j - C^j`` (the obstacle's control
 points), ``m' P_a^j >= m' C^j + 2 r_c`` for ``j = 0, 1, 2``: one offset per control point (a static
 obstacle's three offsets are equal). Where the obstacle is absent (it has left the airspace) its row
-is ``0' p >= -1``, always true, so every problem of one shape shares one solver. Stage 1 keeps the
+is ``0' p >= -1``, always true, so every problem of one shape shares one solver; the moving rows
+are padded with such rows to :func:`planners.geometry.traffic.moving_row_count`. Stage 1 keeps the
 nominal ``2r + delta`` from it, so the nominal fits these rows with the slack it has in the pair rows.
 """
 
@@ -62,7 +63,7 @@ import numpy as np
 
 from planners.geometry.bezier import bezier_control_points, separating_direction
 from planners.geometry.margins import corridor_gap, corridor_radius
-from planners.geometry.traffic import moving_control_points, moving_positions
+from planners.geometry.traffic import moving_control_points, moving_positions, moving_row_count
 from planners.problem import Problem
 
 #: the offset of an absent moving obstacle's row ``0' p >= ABSENT_OFFSET``: always satisfied
@@ -197,10 +198,20 @@ def build_halfspaces(problem: Problem, positions: np.ndarray, states: np.ndarray
     return Halfspaces(normal, anchor, gap, obstacle_normal, obstacle_offset, r_c, *interval)
 
 
+def _padded(arrays: tuple[np.ndarray, np.ndarray], count: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(points, present)`` with absent obstacles appended up to ``count``."""
+    points, present = arrays
+    extra = count - len(points)
+    return (
+        np.concatenate([points, np.zeros((extra, *points.shape[1:]))]),
+        np.concatenate([present, np.zeros((extra, *present.shape[1:]), dtype=bool)]),
+    )
+
+
 def _moving_rows(problem: Problem, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``(normal (N, M, T+1, 2), offset (N, M, T+1))`` of the moving obstacles' rows at the samples:
     ``m' p >= m' c_k + 2 r_c`` with ``m`` towards the nominal position, ``0' p >= -1`` where absent."""
-    centres, present = moving_positions(problem)  # (M, T+1, 2), (M, T+1)
+    centres, present = _padded(moving_positions(problem), moving_row_count(problem))  # (M, T+1, 2), (M, T+1)
     to_agent = positions[:, None] - centres[None]  # [a, m] = p_a - c_m
     dist = np.linalg.norm(to_agent, axis=-1)
     normal = np.where(present[None, ..., None], to_agent / np.where(dist > 0, dist, 1.0)[..., None], 0.0)
@@ -212,7 +223,7 @@ def _moving_interval_rows(problem: Problem, ctrl: np.ndarray) -> tuple[np.ndarra
     """``(normal (N, M, T, 2), offset (N, M, T, 3))`` of the moving obstacles' inter-sample rows:
     ``m' P_a^j >= m' C^j + 2 r_c`` with ``m`` the best separating direction of the nominal
     ``Pbar_a^j - C^j``, ``0' P >= -1`` where absent."""
-    points, present = moving_control_points(problem)  # (M, T, 3, 2), (M, T)
+    points, present = _padded(moving_control_points(problem), moving_row_count(problem))  # (M, T, 3, 2), (M, T)
     normal = np.where(present[None, ..., None], separating_direction(ctrl[:, None] - points[None]), 0.0)
     offset = np.einsum("amkc,mkjc->amkj", normal, points) + corridor_gap(problem)
     return normal, np.where(present[None, ..., None], offset, ABSENT_OFFSET)

@@ -48,7 +48,20 @@ def moving_control_points(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
     return points, present
 
 
+#: the corridor rows carry the moving obstacles in blocks of this many (the last block filled with
+#: absent rows), so that rounds of a stream with 1-4, 5-8, ... committed aircraft share one built
+#: corridor and joint QP each instead of building one per count (a build costs about as much as the
+#: solves of a round; an absent row costs the QP little)
+MOVING_ROW_BLOCK = 4
+
+
+def moving_row_count(problem: Problem) -> int:
+    """The moving obstacles' rows in the corridors: their count rounded up to :data:`MOVING_ROW_BLOCK`."""
+    count = len(problem.moving_obstacles)
+    return -(-count // MOVING_ROW_BLOCK) * MOVING_ROW_BLOCK
+
+
 def obstacle_count(problem: Problem) -> int:
     """The obstacles the corridor rows keep an agent clear of: the static discs, then the moving
-    obstacles (each a row per step, zero where it is absent)."""
-    return len(problem.obstacles) + len(problem.moving_obstacles)
+    obstacles (:func:`moving_row_count` rows per step, zero where one is absent or a pad)."""
+    return len(problem.obstacles) + moving_row_count(problem)

@@ -8,13 +8,14 @@ dynamics. Each aircraft is drawn as the Monte Carlo sampler draws an agent
 ``x ~ U[-50, -30]``, ``y ~ U[-4, 4]`` for both, start velocity components ``~ U[-0.5, 0.5]``, a
 true cost scale ``~ U[1, 50]`` on the nominal ``Q, Qf, R``; public reference the nominal type), with
 a flight time ``~ U[18, 22]`` s (the nominal case's 18-22 s) on the ``dt`` grid. A draw is
-rejected and redrawn when its start or goal is within :data:`STREAM_SPACING` of the start or goal of
-an aircraft whose flight overlaps its own in time (a start or a pad in use); the draw order is fixed,
-so a seed gives one stream.
+rejected and redrawn when its start or goal is within the family's ``spacing`` (1 m) of the start or
+goal of an earlier aircraft still in the air when it arrives (a start or a pad in use); the draw
+order is fixed, so a seed gives one stream.
 
 ``compact-stream``: the same on the ``compact`` scenario's 12 m approach (starts ``x ~ U[5, 7]``,
 goals ``x ~ U[-7, -5]``, ``y ~ U[-1.5, 1.5]``, flight time ``~ U[3, 4]`` s, nominal weights scaled by
-``U[1, 5]``), fast enough for tests.
+``U[1, 5]``, spacing 0.7 m), fast enough for tests; its small start and goal areas hold about one
+arrival a second.
 
 Stream files (JSON, or YAML by extension) have the fields of :func:`planners.streams.stream_to_dict`.
 """
@@ -32,8 +33,9 @@ from planners.scenarios.files import SUFFIXES, read_mapping
 from planners.scenarios.paper import MONTECARLO_RANGES, NOMINAL_Q, NOMINAL_R, PAPER_DYNAMICS, PAPER_RADIUS, TUNNEL
 from planners.streams.data import Arrival, Stream, stream_from_dict, stream_to_dict
 
-#: m: the least distance between the starts (goals) of two aircraft in the air at once, as drawn
-STREAM_SPACING = 1.0
+#: the ranges of ``paper-stream``: the Monte Carlo sampler's, and the least distance (m) between the
+#: starts (goals) of two aircraft in the air at once
+PAPER_STREAM_RANGES = {**MONTECARLO_RANGES, "spacing": 1.0}
 #: the ranges of ``compact-stream``
 COMPACT_RANGES = {
     "start_x": (5.0, 7.0),
@@ -41,6 +43,7 @@ COMPACT_RANGES = {
     "y": (-1.5, 1.5),
     "start_velocity": (-0.2, 0.2),
     "cost_scale": (1.0, 5.0),
+    "spacing": 0.7,
 }
 COMPACT_WALLS = (Obstacle(center=(0.0, 2.5), radius=2.0), Obstacle(center=(0.0, -2.5), radius=2.0))
 
@@ -94,9 +97,9 @@ def _draw_arrival(rng, t, earlier, ranges, flight_time, dt, obstacles, max_tries
         flight = dt * round(rng.uniform(*flight_time) / dt)
         landing = t + flight
         busy = [a for a in earlier if a.landing_time >= t]  # in the air (or waiting) when this one arrives
-        if any(np.linalg.norm(a.x0[:2] - start[:2]) < STREAM_SPACING for a in busy):
+        if any(np.linalg.norm(a.x0[:2] - start[:2]) < ranges["spacing"] for a in busy):
             continue
-        if any(np.linalg.norm(a.goal[:2] - goal[:2]) < STREAM_SPACING for a in busy):
+        if any(np.linalg.norm(a.goal[:2] - goal[:2]) < ranges["spacing"] for a in busy):
             continue
         try:
             arrival = Arrival(
@@ -107,13 +110,15 @@ def _draw_arrival(rng, t, earlier, ranges, flight_time, dt, obstacles, max_tries
         except ValidationError:
             continue
         return arrival
-    raise RuntimeError(f"no valid arrival drawn in {max_tries} tries at t = {t:g} s")
+    raise RuntimeError(
+        f"no valid arrival drawn in {max_tries} tries at t = {t:g} s (the airspace is full: lower the rate)"
+    )
 
 
 def paper_stream(rate: float = 0.5, duration: float | None = None, n_aircraft: int | None = None, seed: int = 0):
     """``paper-stream``: Poisson arrivals through the paper's tunnel (module docstring)."""
     return draw_stream(
-        np.random.default_rng(seed), rate=rate, duration=duration, n_aircraft=n_aircraft, ranges=MONTECARLO_RANGES,
+        np.random.default_rng(seed), rate=rate, duration=duration, n_aircraft=n_aircraft, ranges=PAPER_STREAM_RANGES,
         flight_time=(18.0, 22.0), obstacles=TUNNEL, name="paper-stream",
     )  # fmt: skip
 

@@ -14,7 +14,12 @@ initial guess leads to. The guess is documented and depends on the problem data 
    slow profile ``D_i = L_i`` and finds lower-cost local optima.);
 2. any guessed position inside an obstacle inflated by ``r + delta`` is pushed radially onto
    the inflated boundary (this moves a path that grazes a wall into the opening);
-3. velocities and controls are the finite differences of the positions, clipped to the bounds.
+3. with moving obstacles (aircraft on known trajectories), any guessed position within
+   ``2r + delta`` of one at the same step (after the start, before the landing step) is pushed
+   radially out of that disc, then out of the walls again: the guess then starts SCP beside the
+   traffic instead of through it (measured on a stream round whose straight guess crossed two
+   committed aircraft: SCP's elastic steps failed from it and converged from a guess beside them);
+4. velocities and controls are the finite differences of the positions, clipped to the bounds.
 
 **A start per passing order** (``order`` given, :mod:`planners.stage1.passing_orders`). The landing-rank
 stagger above does not decide who passes the tunnel first when the agents' distances differ (a
@@ -32,7 +37,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from planners.geometry.margins import inflation
+from planners.geometry.margins import inflation, separation_distance
+from planners.geometry.traffic import moving_positions
 from planners.problem import Problem
 
 GUESS_STAGGER_STEPS = 3
@@ -59,6 +65,23 @@ def push_out_of_obstacles(positions: np.ndarray, problem: Problem) -> np.ndarray
         safe_dist = np.where(dist > 0, dist, 1.0)
         direction = np.where(dist[:, None] > 0, offset / safe_dist[:, None], np.array([1.0, 0.0]))
         out[inside] = obs.center + direction[inside] * limit
+    return out
+
+
+def push_out_of_moving_obstacles(positions: np.ndarray, problem: Problem, landing_step: int) -> np.ndarray:
+    """Project the points of steps ``1 .. landing_step - 1`` that lie within ``2r + delta`` of a moving
+    obstacle present at the same step radially onto that disc (in the obstacles' order)."""
+    out = positions.copy()
+    centres, present = moving_positions(problem)
+    limit = separation_distance(problem)
+    steps = np.zeros(len(out), dtype=bool)
+    steps[1:landing_step] = True
+    for centre, here in zip(centres, present, strict=True):
+        offset = out - centre
+        dist = np.linalg.norm(offset, axis=-1)
+        inside = (dist < limit) & here & steps
+        direction = np.where(dist[:, None] > 0, offset / np.where(dist > 0, dist, 1.0)[:, None], [1.0, 0.0])
+        out[inside] = centre[inside] + direction[inside] * limit
     return out
 
 
@@ -133,6 +156,8 @@ def initial_guess(problem: Problem, order=None) -> tuple[np.ndarray, np.ndarray]
         pos = push_out_of_obstacles(pos, problem)
         pos[0] = agent.x0[:2]
         pos[duration:] = agent.goal[:2]
+        if problem.moving_obstacles:
+            pos = push_out_of_obstacles(push_out_of_moving_obstacles(pos, problem, agent.landing_step), problem)
         vel = np.zeros_like(pos)
         vel[:-1] = np.diff(pos, axis=0) / dt
         vel[0] = agent.x0[2:]

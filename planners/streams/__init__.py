@@ -10,9 +10,13 @@ Stream files and the ``paper-stream`` family are in :mod:`planners.scenarios.str
 from planners.streams.certify import StreamSafety, certify_flights
 from planners.streams.data import Arrival, Stream, stream_from_dict, stream_to_dict
 from planners.streams.mechanism import RoundOutcome, StreamOutcome, run_round, run_stream
+from planners.streams.records import STREAM_SCHEMA, check_stream_identities, stream_outcome_to_dict
 from planners.streams.rounds import Flight, RoundPlan, RoundRule, StreamState, advance, first_state, next_round
 
 __all__ = [
+    "STREAM_SCHEMA",
+    "check_stream_identities",
+    "stream_outcome_to_dict",
     "Arrival",
     "Flight",
     "RoundOutcome",

@@ -169,6 +169,21 @@ class StreamOutcome:
         """Every aircraft was allocated."""
         return all(f is not None for f in self.flights)
 
+    def to_dict(self, include_timings: bool = True) -> dict:
+        """The stream outcome JSON (:mod:`planners.streams.records`)."""
+        from planners.streams.records import stream_outcome_to_dict
+
+        return stream_outcome_to_dict(self, include_timings)
+
+    def save_json(self, path, include_timings: bool = True):
+        import json
+        from pathlib import Path
+
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(self.to_dict(include_timings), allow_nan=False))
+        return path
+
 
 def run_stream(
     stream: Stream,
