@@ -10,7 +10,10 @@ only when some task is missing, so a finished study starts no worker) and a prog
   searches (the probe's best-response refinement) run as threads that share the executor.
 
 ``computed`` and ``cached`` count the tasks this runner sent to the executor and found in the
-store; a re-run of a finished study has ``computed == 0``.
+store; a re-run of a finished study has ``computed == 0``. A task is a :class:`Task` (one mechanism
+run, computed by :func:`~aam_vcg_env.studies.tasks.execute_task`) or any object with ``key``,
+``to_dict()`` and a ``worker`` function importable by module path that computes it from that dict
+(a whole stream: :class:`aam_vcg_env.studies.stream.StreamTask`).
 """
 
 from __future__ import annotations
@@ -24,6 +27,11 @@ from typing import Any
 from aam_vcg_env.studies.progress import QuietProgress
 from aam_vcg_env.studies.store import ResultStore
 from aam_vcg_env.studies.tasks import Task, execute_task
+
+
+def worker_of(task) -> Callable[[dict], dict]:
+    """The function that computes ``task`` from its ``to_dict()`` (``execute_task`` for a :class:`Task`)."""
+    return getattr(task, "worker", execute_task)
 
 
 class StudyRunner:
@@ -89,7 +97,7 @@ class StudyRunner:
                 try:
                     while True:
                         while len(inflight) < window and (task := next(pending, None)) is not None:
-                            inflight[executor.submit(execute_task, task.to_dict())] = task
+                            inflight[executor.submit(worker_of(task), task.to_dict())] = task
                         if not inflight:
                             break
                         finished, _ = wait(inflight, return_when=FIRST_COMPLETED)
@@ -129,7 +137,7 @@ class StudyRunner:
                     self.cached += 1
                 result = stored
             else:
-                raw = self.executor().submit(execute_task, task.to_dict()).result()
+                raw = self.executor().submit(worker_of(task), task.to_dict()).result()
                 result = self._record(task, raw)
                 if advance:
                     self.progress.advance()

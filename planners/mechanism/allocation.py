@@ -247,6 +247,9 @@ def allocate(
     With a ``guess`` (``loo_guess="allocation"``) the pipeline runs once from it. ``start_of(order)``
     is Stage 1's start for each order (default: the order's documented guess; a leave-one-out run
     with ``loo_guess="reference"`` passes :func:`planners.stage1.reference_starts.reference_start`).
+    With moving obstacles, when every candidate fails in Stage 1 the pipeline runs once more from
+    the slowest start (:func:`planners.stage1.initial_guess.initial_guess`): it depends on the
+    problem and on whether the others failed, so a pivot's run still ignores the left-out agent.
     """
     if guess is not None:
         return allocate_from(problem, weights, variant, options, cache, guess)
@@ -257,6 +260,10 @@ def allocate(
             return TrajectorySet(*initial_guess(problem, order))
 
     runs = [allocate_from(problem, weights, variant, options, cache, start_of(order), order) for order in candidates]
+    if problem.moving_obstacles and all(run.status is Status.STAGE1_FAILED for run in runs):
+        # every start failed in Stage 1 beside the traffic: once more from the slowest start
+        slowest = TrajectorySet(*initial_guess(problem, slowest=True))
+        runs.append(allocate_from(problem, weights, variant, options, cache, slowest, None))
     ok = [run for run in runs if run.ok]
     best = min(ok, key=lambda run: float(np.sum(run.reported_cost))) if ok else runs[0]  # min keeps the first tie
     if len(runs) == 1:

@@ -152,6 +152,19 @@ def build_reference_range(problem: Problem, options: MechanismOptions, cache: Me
             candidates[twin] = entry
         else:
             dropped.append(f"order {order}: passes as {passed}, as order {candidates[twin][1].order} does, higher")
+    if not candidates and problem.moving_obstacles:  # every start failed beside the traffic: the slowest one
+        start = TrajectorySet(*initial_guess(problem, slowest=True))
+        stage1 = solve_stage1(problem, weights, options, cache, start)
+        records.append(stage1.record)
+        nominal = stage1.trajectories
+        halfspaces = build_halfspaces(problem, nominal.positions, nominal.states if inter_sample else None)
+        failure = "" if stage1.record.success else f"reference Stage 1 failed ({stage1.record.return_status})"
+        failure = failure or nominal_gap_failure(problem, nominal)
+        failure = failure or (inter_sample_failure(problem, halfspaces, nominal) if inter_sample else "")
+        if failure:
+            dropped.append(f"the slowest start: {failure}")
+        else:
+            candidates.append((stage1.objective, ReferenceCandidate(None, nominal, halfspaces), None))
     kept = tuple(candidate for _, candidate, _ in candidates)
     return ReferenceRange(kept, tuple(records), tuple(dropped), time.perf_counter() - started)
 

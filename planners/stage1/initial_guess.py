@@ -31,6 +31,13 @@ at ``s_i = clip((b - p0_i)'(g_i - p0_i) / ||g_i - p0_i||^2, 0, 1)``, which the s
 ``a_0, a_1, ...`` the crossing steps are ``c_{a_0} = tau D_fastest`` and
 ``c_{a_r} = max(tau_{a_r} D_fastest, c_{a_{r-1}} + ORDER_SPACING_STEPS)``, and
 ``D_i = min(L_i, ceil(c_i / tau_i))``. Everything else is as above.
+
+**The slowest start** (``slowest=True``): ``D_i = L_i`` for every agent, each reaching its goal at
+its landing step. It is the fallback start of a problem with moving obstacles whose candidate
+starts all fail in Stage 1 (:func:`planners.mechanism.allocation.allocate`): the traffic that
+entered before is mostly ahead and lands first, and a start that takes its time stays behind it
+(measured on streams: it rescued the rounds whose fast starts failed, and as the only start it
+ended up to 14 % above the fast start's social cost, so it is not the first choice).
 """
 
 from __future__ import annotations
@@ -141,16 +148,19 @@ def ordered_durations(problem: Problem, order) -> list[int]:
     return [max(1, min(d, L)) for d, L in zip(durations, landing, strict=True)]
 
 
-def initial_guess(problem: Problem, order=None) -> tuple[np.ndarray, np.ndarray]:
+def initial_guess(problem: Problem, order=None, slowest: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """``(states (N, T+1, 4), controls (N, T, 2))`` of the documented guess; with ``order`` (a
     permutation of the agents, first to pass first) the start timed to cross in that order. The
     landing order's start *is* the documented guess, so a search over orders that contains the
-    landing order never ends above the single guess."""
+    landing order never ends above the single guess. ``slowest``: every agent takes until its
+    landing step (the module docstring; ``order`` is then ignored)."""
     T, dt, dyn = problem.horizon, problem.dynamics.dt, problem.dynamics
     states = np.zeros((problem.n_agents, T + 1, 4))
     controls = np.zeros((problem.n_agents, T, 2))
     legacy = order is None or tuple(order) == landing_order(problem)
     durations = guess_durations(problem) if legacy else ordered_durations(problem, order)
+    if slowest:
+        durations = [a.landing_step for a in problem.agents]
     for i, (agent, duration) in enumerate(zip(problem.agents, durations, strict=True)):
         pos = smoothstep_positions(agent.x0[:2], agent.goal[:2], duration, T)
         pos = push_out_of_obstacles(pos, problem)

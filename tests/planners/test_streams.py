@@ -18,6 +18,7 @@ from separation_check import exact_distance
 
 import planners
 from planners import scenarios
+from planners.cache import default_cache
 from planners.streams import (
     Arrival,
     RoundRule,
@@ -134,20 +135,22 @@ def test_under_p6_no_misreport_pays_within_its_round(p6, lie):
         for a, aircraft in enumerate(r.plan.aircraft):
             reports = np.ones((n, 2))
             reports[aircraft] = lie
-            lied = run_round(r.plan, reports, "P6", options, planners.MechanismCache())
+            lied = run_round(r.plan, reports, "P6", options, default_cache())
             assert lied.outcome.ok
             truthful = r.outcome.utility[a]
             assert lied.outcome.utility[a] - truthful <= 1e-6 * abs(truthful)
 
 
 def test_every_k_arrivals_makes_rounds_of_k(stream):
+    """A round when the waiting line (new arrivals and held aircraft) reaches 3, at the grid step of the
+    arrival that fills it; every aircraft is allocated once."""
     out = run_stream(stream, "P3", rule=RoundRule(every=3))
-    assert out.ok, out.message
-    sizes = [len(r.plan.aircraft) for r in out.rounds]
-    assert sizes == [3, 3, 2] and not any(r.plan.held for r in out.rounds)
-    # each round happens when its third aircraft has arrived
+    assert out.ok and out.complete, out.message
+    assert sorted(a for r in out.rounds for a in r.plan.aircraft) == list(range(stream.n_aircraft))
     for r in out.rounds:
-        last = max(stream.arrivals[i].time for i in r.plan.aircraft)
+        waiting = set(r.plan.aircraft) | {a for a, _ in r.plan.held}
+        assert len(waiting) == 3 or r is out.rounds[-1]
+        last = max(stream.arrivals[i].time for i in waiting)
         assert r.plan.step == int(np.ceil(last / stream.dynamics.dt - 1e-9))
 
 
