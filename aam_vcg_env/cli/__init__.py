@@ -6,6 +6,8 @@
     aam-vcg montecarlo [--runs 70] [--seed 0] [--variants P1,P2,P3,P4,P5] [--workers N] [--out DIR]
     aam-vcg probe [--scenarios 5] [--variants P4] [--out DIR]
     aam-vcg report [RESULTS_DIR]
+    aam-vcg stream-run [--stream paper-stream] [--aircraft 12] [--period 4] [--gif F]   (streams: cli/stream.py)
+    aam-vcg stream [--stream paper-stream] [--variants P4,P6] [--out DIR]
 
 With no options ``aam-vcg run`` runs the paper's nominal case (agent 3 misreports x100, P4)
 and writes ``results/outcome.json`` and the figures into ``results/``. Bad input ends with one
@@ -138,6 +140,9 @@ def build_parser() -> argparse.ArgumentParser:
     from aam_vcg_env.cli.studies import add_study_commands
 
     add_study_commands(sub)
+    from aam_vcg_env.cli.stream import add_stream_commands
+
+    add_stream_commands(sub)
     return parser
 
 

@@ -4,7 +4,9 @@ text table of a round (the ``ansi`` render mode of ``Stream-v0``).
 
 Aircraft are numbered by arrival, from 0 (``aircraft 3`` is the fourth arrival). A corridor is drawn
 at a global step from its own round's allocation (its halfspaces and split at the step's local
-time); P2 has no corridors, so only the aircraft are drawn.
+time); P2 has no corridors, so only the aircraft are drawn. A committed aircraft flies its executed
+trajectory, so a new corridor keeps clear of that trajectory (the grey disc), not of the committed
+aircraft's old corridor: the old corridors are drawn dashed and may overlap the new ones.
 """
 
 from __future__ import annotations
@@ -74,10 +76,10 @@ class StreamScene:
                 local = step - start
                 if local < len(b):
                     vertices = corridor_polygon(A[local], b[local], self.box)
-                    if len(vertices):
-                        ax.add_patch(
-                            Polygon(vertices, facecolor=(*color, 0.12), edgecolor=(*color, 0.7), lw=0.6, zorder=2)
-                        )
+                    if len(vertices) and flight.aircraft in new:
+                        ax.add_patch(Polygon(vertices, facecolor=(*color, 0.15), edgecolor=color, lw=0.7, zorder=2))
+                    elif len(vertices):
+                        ax.add_patch(Polygon(vertices, fill=False, edgecolor=(*color, 0.5), lw=0.5, ls="--", zorder=2))
             trail = flight.states[max(0, k - TRAIL_STEPS) : k + 1, :2]
             ax.plot(trail[:, 0], trail[:, 1], color=color, lw=1.0, zorder=3)
             ax.add_patch(Circle(flight.states[k, :2], r, facecolor=(*color, 0.6), edgecolor=color, lw=0.8, zorder=4))
@@ -143,7 +145,9 @@ def save_stream_figure(outcome: StreamOutcome, path: str | Path, rounds: int = 3
     allocated = [r for r in outcome.rounds if r.flights]
     picks = [allocated[int(i)] for i in np.linspace(0, len(allocated) - 1, min(rounds, len(allocated))).round()]
     picks = list({r.plan.index: r for r in picks}.values())
-    figure, canvas = _canvas(10.0, 2.3 * max(1, len(picks)), dpi)
+    x0, x1, y0, y1 = stream_box(outcome.stream)
+    aspect = (y1 - y0) / (x1 - x0)
+    figure, canvas = _canvas(10.0, max(1, len(picks)) * (10.0 * aspect + 0.5), dpi)
     scene = StreamScene(outcome)
     for k, r in enumerate(picks):
         ax = figure.add_subplot(len(picks), 1, k + 1)
