@@ -35,6 +35,9 @@ def _stream_flags(parser: argparse.ArgumentParser) -> None:
         "--duration", type=float, default=None, help="arrivals until this time (s), instead of --aircraft"
     )
     group.add_argument("--seed", type=int, default=0, help="the family's seed")
+    group.add_argument(
+        "--distinct", action="store_true", help="every start and goal apart from every other (a valid batch too)"
+    )
     group.add_argument("--period", type=float, default=None, help="a round every PERIOD seconds (default 4)")
     group.add_argument("--every", type=int, default=None, help="a round every K arrivals (instead of --period)")
     group.add_argument("--max-agents", type=int, default=4, help="aircraft per round at most (0: no limit)")
@@ -45,6 +48,8 @@ def stream_and_rule(args: argparse.Namespace):
     options = {}
     if str(args.stream) in scenarios.STREAMS:
         options = {"rate": 0.5 if args.rate is None else args.rate, "seed": args.seed}
+        if args.distinct:
+            options["distinct"] = True
         if args.duration is not None:
             options["duration"] = args.duration
         options["n_aircraft"] = args.aircraft if args.aircraft is not None else (None if args.duration else 12)

@@ -22,7 +22,10 @@ For each variant the study runs the stream truthfully (:func:`planners.streams.r
 
 Every run is a task of the store (a round task is a :class:`~aam_vcg_env.studies.tasks.Task` with the
 round's problem embedded; a stream is a :class:`StreamTask`), so an interrupted study resumes.
-Tables: ``stream_summary`` (per variant), ``stream_aircraft`` (per variant and aircraft),
+Tables: ``stream_summary`` (per variant: social cost, the batch's, ``price_rel`` = (stream - batch) /
+batch, the largest within-round ``gain_rel``, the share of aircraft whose misreport pays, the mean
+externality relative to the later aircraft's truthful cost at the best response and at the fixed
+misreport, and the largest absolute one), ``stream_aircraft`` (per variant and aircraft),
 ``stream_rounds`` (per variant and round); with figures, ``stream.png`` (three rounds of the
 first variant, new corridors in colour, committed grey) and ``stream.gif`` (the whole stream).
 """
@@ -247,6 +250,7 @@ def run_stream_study(
         stored.update(study.runner.run_batch(list(lies.values()), "stream misreports"))
 
         batch, why_not = batch_problem(the_stream) if n <= batch_limit else (None, f"N = {n} > {batch_limit}")
+        why_not = why_not.split(":")[0] + " invalid" if why_not and n <= batch_limit else why_not
         batch_tasks = {}
         if batch is not None:
             scenario = {"name": batch.name, "problem": planners.problem_to_dict(batch)}
@@ -290,10 +294,9 @@ def run_stream_study(
             f"above {pay_tol:g} relative); externality = change of the later aircraft's true costs when the aircraft "
             f"reports lambda_BR (br) or x{misreport:g} (fixed); price of rounds = stream - batch social cost."
         )
-        formats = {"social_cost": ",.6g", "batch_social_cost": ",.6g", "price_of_rounds": ",.4g",
-                   "price_of_rounds_rel": ".3g", "max_gain_rel": ".3g", "mean_gain_rel": ".3g", "share_pays": ".2f",
-                   "mean_externality_fixed_rel": ".3g", "max_abs_externality_fixed_rel": ".3g",
-                   "mean_externality_br_rel": ".3g", "max_abs_externality_br_rel": ".3g"}  # fmt: skip
+        formats = {"social_cost": ",.6g", "batch_cost": ",.6g", "price_rel": ".3g", "max_gain_rel": ".3g",
+                   "share_pays": ".2f", "ext_br_mean_rel": ".3g", "ext_fixed_mean_rel": ".3g",
+                   "ext_fixed_max_abs_rel": ".3g"}  # fmt: skip
         aircraft_formats = {c: ".4g" for c in aircraft.columns if aircraft[c].dtype.kind == "f"}
         study.add_table(save_summary(summary, study.out, "stream_summary", titles["stream_summary"], formats, note))
         study.add_table(
@@ -304,7 +307,9 @@ def run_stream_study(
         )
         if not settings.quiet:
             print(console_table(summary, titles["stream_summary"], formats))
-            print(console_table(aircraft, titles["stream_aircraft"], aircraft_formats))
+            shown = ["variant", "aircraft", "round", "committed", "utility", "transfer", "br_multiplier", "gain_rel",
+                     "externality_br_rel", "externality_fixed_rel"]  # fmt: skip
+            print(console_table(aircraft[shown], titles["stream_aircraft"], aircraft_formats))
         if settings.figures:
             _figures(study, truthful[variants[0]], spec)
         manifest = study.finish(len(stored) + sum(len(b.multipliers) for b in found))
@@ -357,15 +362,12 @@ def _summary(variants, truth, aircraft: pd.DataFrame, batch_tasks, stored, why_n
             {
                 "variant": v, "status": t["status"], "aircraft": len(t["round_of"]),
                 "rounds": sum(1 for r in t["rounds"] if r["problem"]), "social_cost": t["social_cost"],
-                "batch_social_cost": batch_cost,
-                "batch_status": batch["status"] if batch is not None else f"not run ({why_not})" if why_not else "-",
-                "price_of_rounds": price, "price_of_rounds_rel": price / batch_cost if batch_cost else math.nan,
-                "mean_gain_rel": g["gain_rel"].mean(), "max_gain_rel": g["gain_rel"].max(),
-                "share_pays": g["pays"].mean(),
-                "mean_externality_br_rel": g["externality_br_rel"].mean(),
-                "max_abs_externality_br_rel": g["externality_br_rel"].abs().max(),
-                "mean_externality_fixed_rel": g["externality_fixed_rel"].mean(),
-                "max_abs_externality_fixed_rel": g["externality_fixed_rel"].abs().max(),
+                "batch_cost": batch_cost, "batch_status": batch["status"] if batch is not None else why_not,
+                "price_rel": price / batch_cost if batch_cost else math.nan,
+                "max_gain_rel": g["gain_rel"].max(), "share_pays": g["pays"].mean(),
+                "ext_br_mean_rel": g["externality_br_rel"].mean(),
+                "ext_fixed_mean_rel": g["externality_fixed_rel"].mean(),
+                "ext_fixed_max_abs_rel": g["externality_fixed_rel"].abs().max(),
             }
         )  # fmt: skip
     return pd.DataFrame(rows)

@@ -9,8 +9,9 @@ dynamics. Each aircraft is drawn as the Monte Carlo sampler draws an agent
 true cost scale ``~ U[1, 50]`` on the nominal ``Q, Qf, R``; public reference the nominal type), with
 a flight time ``~ U[18, 22]`` s (the nominal case's 18-22 s) on the ``dt`` grid. A draw is
 rejected and redrawn when its start or goal is within the family's ``spacing`` (1 m) of the start or
-goal of an earlier aircraft still in the air when it arrives (a start or a pad in use); the draw
-order is fixed, so a seed gives one stream.
+goal of an earlier aircraft still in the air when it arrives (a start or a pad in use; with
+``distinct=True``, of every earlier aircraft, so that the stream's aircraft also make one valid batch
+problem); the draw order is fixed, so a seed gives one stream.
 
 ``compact-stream``: the same on the ``compact`` scenario's 12 m approach (starts ``x ~ U[5, 7]``,
 goals ``x ~ U[-7, -5]``, ``y ~ U[-1.5, 1.5]``, flight time ``~ U[3, 4]`` s, nominal weights scaled by
@@ -71,6 +72,7 @@ def draw_stream(
     flight_time: tuple[float, float],
     obstacles,
     name: str,
+    distinct: bool = False,
     max_tries: int = 1000,
 ) -> Stream:
     """Poisson arrivals of ``rate`` with draws from ``ranges`` (module docstring), rejection included."""
@@ -80,7 +82,7 @@ def draw_stream(
         t += float(rng.exponential(1.0 / rate))
         if t >= duration:
             break
-        arrivals.append(_draw_arrival(rng, t, arrivals, ranges, flight_time, dt, obstacles, max_tries))
+        arrivals.append(_draw_arrival(rng, t, arrivals, ranges, flight_time, dt, obstacles, distinct, max_tries))
     if not arrivals:
         raise ValidationError("duration", f"no arrival within {duration:g} s at rate {rate:g}/s")
     return Stream(
@@ -88,7 +90,7 @@ def draw_stream(
     )
 
 
-def _draw_arrival(rng, t, earlier, ranges, flight_time, dt, obstacles, max_tries) -> Arrival:
+def _draw_arrival(rng, t, earlier, ranges, flight_time, dt, obstacles, distinct, max_tries) -> Arrival:
     probe_stream_fields = dict(dynamics=PAPER_DYNAMICS, radius=PAPER_RADIUS, obstacles=tuple(obstacles))
     for _ in range(max_tries):
         start = [rng.uniform(*ranges["start_x"]), rng.uniform(*ranges["y"]), *rng.uniform(*ranges["start_velocity"], 2)]
@@ -96,7 +98,7 @@ def _draw_arrival(rng, t, earlier, ranges, flight_time, dt, obstacles, max_tries
         scale = rng.uniform(*ranges["cost_scale"])
         flight = dt * round(rng.uniform(*flight_time) / dt)
         landing = t + flight
-        busy = [a for a in earlier if a.landing_time >= t]  # in the air (or waiting) when this one arrives
+        busy = earlier if distinct else [a for a in earlier if a.landing_time >= t]  # in the air when it arrives
         if any(np.linalg.norm(a.x0[:2] - start[:2]) < ranges["spacing"] for a in busy):
             continue
         if any(np.linalg.norm(a.goal[:2] - goal[:2]) < ranges["spacing"] for a in busy):
@@ -115,23 +117,37 @@ def _draw_arrival(rng, t, earlier, ranges, flight_time, dt, obstacles, max_tries
     )
 
 
-def paper_stream(rate: float = 0.5, duration: float | None = None, n_aircraft: int | None = None, seed: int = 0):
+def paper_stream(
+    rate: float = 0.5,
+    duration: float | None = None,
+    n_aircraft: int | None = None,
+    seed: int = 0,
+    distinct: bool = False,
+) -> Stream:
     """``paper-stream``: Poisson arrivals through the paper's tunnel (module docstring)."""
     return draw_stream(
         np.random.default_rng(seed), rate=rate, duration=duration, n_aircraft=n_aircraft, ranges=PAPER_STREAM_RANGES,
-        flight_time=(18.0, 22.0), obstacles=TUNNEL, name="paper-stream",
+        flight_time=(18.0, 22.0), obstacles=TUNNEL, name="paper-stream", distinct=_flag(distinct),
     )  # fmt: skip
 
 
-def compact_stream(rate: float = 1.0, duration: float | None = None, n_aircraft: int | None = 8, seed: int = 0):
+def compact_stream(
+    rate: float = 1.0, duration: float | None = None, n_aircraft: int | None = 8, seed: int = 0, distinct: bool = False
+) -> Stream:
     """``compact-stream``: the same on the compact scenario's short approach (module docstring)."""
     return draw_stream(
         np.random.default_rng(seed), rate=rate, duration=duration, n_aircraft=n_aircraft, ranges=COMPACT_RANGES,
-        flight_time=(3.0, 4.0), obstacles=COMPACT_WALLS, name="compact-stream",
+        flight_time=(3.0, 4.0), obstacles=COMPACT_WALLS, name="compact-stream", distinct=_flag(distinct),
     )  # fmt: skip
 
 
-#: stream family name -> its function (keyword arguments ``rate``, ``duration``, ``n_aircraft``, ``seed``)
+def _flag(value) -> bool:
+    if not isinstance(value, bool):
+        raise ValidationError("distinct", f"must be True or False, got {value!r}")
+    return value
+
+
+#: stream family name -> its function (keyword arguments ``rate``, ``duration``, ``n_aircraft``, ``seed``, ``distinct``)
 STREAMS = {"paper-stream": paper_stream, "compact-stream": compact_stream}
 
 
