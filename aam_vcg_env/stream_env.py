@@ -167,7 +167,6 @@ class StreamParallelEnv(ParallelEnv):
         self._plan: RoundPlan | None = None
         self._reports = np.ones((self.stream.n_aircraft, 2))
         self._holds = np.zeros(self.stream.n_aircraft, dtype=int)
-        self._viewer = None
 
     def _draw(self, rng: np.random.Generator | None) -> Stream:
         cfg = self.config
@@ -318,7 +317,7 @@ class StreamParallelEnv(ParallelEnv):
         return stream_round_table(self.stream, self.rounds[-1] if self.rounds else None, self._plan)
 
     def close(self) -> None:
-        self._viewer = None
+        pass
 
 
 def stream_parallel_env(**config: Any) -> StreamParallelEnv:

@@ -72,12 +72,12 @@ class RoundRule:
             raise ValidationError("period", "give exactly one of period (s) and every (arrivals)")
         if self.period is not None:
             object.__setattr__(self, "period", finite_number(self.period, "period", minimum=0.0, strict=True))
-        for name in ("every", "max_agents", "max_holds"):
+        for name, least, optional in (("every", 1, True), ("max_agents", 1, True), ("max_holds", 0, False)):
             value = getattr(self, name)
-            if value is None and name != "max_holds":
+            if value is None and optional:
                 continue
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < (name != "max_holds"):
-                raise ValidationError(name, f"must be an integer >= {int(name != 'max_holds')}, got {value!r}")
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
+                raise ValidationError(name, f"must be an integer >= {least}, got {value!r}")
             object.__setattr__(self, name, int(value))
         object.__setattr__(self, "retry", finite_number(self.retry, "retry", minimum=0.0, strict=True))
         object.__setattr__(self, "hold_window", finite_number(self.hold_window, "hold_window", minimum=0.0))
@@ -180,7 +180,8 @@ def first_state(stream: Stream, rule: RoundRule) -> StreamState:
     dt = stream.dynamics.dt
     if rule.period is not None:
         rule.steps(rule.period, "period", dt)
-    rule.steps(rule.retry, "retry", dt) if rule.every is not None else None
+    else:
+        rule.steps(rule.retry, "retry", dt)
     return StreamState()
 
 
