@@ -13,7 +13,7 @@ only when some task is missing, so a finished study starts no worker) and a prog
 store; a re-run of a finished study has ``computed == 0``. A task is a :class:`Task` (one mechanism
 run, computed by :func:`~aam_vcg_env.studies.tasks.execute_task`) or any object with ``key``,
 ``to_dict()`` and a ``worker`` function importable by module path that computes it from that dict
-(a whole stream: :class:`aam_vcg_env.studies.stream.StreamTask`).
+(a whole stream: :class:`aam_vcg_env.studies.stream_task.StreamTask`).
 """
 
 from __future__ import annotations
