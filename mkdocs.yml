@@ -12,6 +12,7 @@ nav:
   - Environment: environment.md
   - Reinforcement learning: rl.md
   - Studies: studies.md
+  - Streams: streams.md
   - P6 and passing orders: strategyproof.md
   - Modelling choices: modelling.md
   - Reliability: reliability.md

@@ -200,12 +200,12 @@ def run_stream(
     Args:
         stream: the arrivals.
         variant: one of :data:`planners.VARIANTS`, run in every round.
-        reports: every aircraft's report multiplier, ``(N,)`` or ``(N, 2)`` (``None``: truthful).
+        reports (array-like | None): every aircraft's report multiplier, ``(N,)`` or ``(N, 2)`` (``None``: truthful).
         rule: when rounds happen (default: every 4 s, at most 4 aircraft a round).
         cache: solver cache (a process-wide one if None).
         prefix: rounds already run (the first rounds of a run of this stream, with the same reports
             of their aircraft): they are kept, and the stream goes on after them.
-        **options: fields of :class:`planners.MechanismOptions`, the same in every round.
+        **options (Any): fields of :class:`planners.MechanismOptions`, the same in every round.
     """
     if not isinstance(stream, Stream):
         raise ValidationError("stream", f"expected a planners.streams.Stream, got {type(stream).__name__}")
