@@ -25,6 +25,7 @@ from planners.corridors.joint_qp import JointCorridorQP, JointShape
 from planners.cost import trajectory_cost
 from planners.geometry.halfspaces import Halfspaces, build_halfspaces, nominal_margins, reconcile_mixing
 from planners.geometry.margins import corridor_gap
+from planners.geometry.traffic import obstacle_count
 from planners.options import MechanismOptions
 from planners.problem import Problem, Weights
 from planners.results import AgentPlan, Allocation, SolveRecord, TrajectorySet
@@ -42,7 +43,7 @@ from planners.variants import VARIANT_SPECS
 def corridor_solver(problem: Problem, cache: MechanismCache, profile: str, options: MechanismOptions, fixed: bool):
     """The agent-level corridor QP of ``problem``'s shape and QP ``profile`` from ``cache`` (``fixed``:
     ``mu`` a parameter)."""
-    dims = (problem.horizon, problem.n_agents - 1, len(problem.obstacles), problem.dynamics.dt, profile)
+    dims = (problem.horizon, problem.n_agents - 1, obstacle_count(problem), problem.dynamics.dt, profile)
     return cache.solver(CorridorQP, CorridorShape(*dims, options.inter_sample_safety, options.qp_max_iter, fixed))
 
 
@@ -189,7 +190,7 @@ def solve_joint_qp(
     :data:`planners.solvers.settings.JOINT_QP_CHAIN`), the solver from ``cache``."""
 
     def solve(profile: str):
-        dims = (problem.n_agents, problem.horizon, len(problem.obstacles), problem.dynamics.dt, profile)
+        dims = (problem.n_agents, problem.horizon, obstacle_count(problem), problem.dynamics.dt, profile)
         shape = JointShape(*dims, options.inter_sample_safety, options.qp_max_iter)
         return cache.solver(JointCorridorQP, shape).solve(
             problem, weights, halfspaces, nominal, options.bounded_mixing, options.tie_break
@@ -246,6 +247,9 @@ def allocate(
     With a ``guess`` (``loo_guess="allocation"``) the pipeline runs once from it. ``start_of(order)``
     is Stage 1's start for each order (default: the order's documented guess; a leave-one-out run
     with ``loo_guess="reference"`` passes :func:`planners.stage1.reference_starts.reference_start`).
+    With moving obstacles, when every candidate fails in Stage 1 the pipeline runs once more from
+    the slowest start (:func:`planners.stage1.initial_guess.initial_guess`): it depends on the
+    problem and on whether the others failed, so a pivot's run still ignores the left-out agent.
     """
     if guess is not None:
         return allocate_from(problem, weights, variant, options, cache, guess)
@@ -256,6 +260,10 @@ def allocate(
             return TrajectorySet(*initial_guess(problem, order))
 
     runs = [allocate_from(problem, weights, variant, options, cache, start_of(order), order) for order in candidates]
+    if problem.moving_obstacles and all(run.status is Status.STAGE1_FAILED for run in runs):
+        # every start failed in Stage 1 beside the traffic: once more from the slowest start
+        slowest = TrajectorySet(*initial_guess(problem, slowest=True))
+        runs.append(allocate_from(problem, weights, variant, options, cache, slowest, None))
     ok = [run for run in runs if run.ok]
     best = min(ok, key=lambda run: float(np.sum(run.reported_cost))) if ok else runs[0]  # min keeps the first tie
     if len(runs) == 1:
