@@ -14,7 +14,12 @@ initial guess leads to. The guess is documented and depends on the problem data 
    slow profile ``D_i = L_i`` and finds lower-cost local optima.);
 2. any guessed position inside an obstacle inflated by ``r + delta`` is pushed radially onto
    the inflated boundary (this moves a path that grazes a wall into the opening);
-3. velocities and controls are the finite differences of the positions, clipped to the bounds.
+3. with moving obstacles (aircraft on known trajectories), any guessed position within
+   ``2r + delta`` of one at the same step (after the start, before the landing step) is pushed
+   radially out of that disc, then out of the walls again: the guess then starts SCP beside the
+   traffic instead of through it (measured on a stream round whose straight guess crossed two
+   committed aircraft: SCP's elastic steps failed from it and converged from a guess beside them);
+4. velocities and controls are the finite differences of the positions, clipped to the bounds.
 
 **A start per passing order** (``order`` given, :mod:`planners.stage1.passing_orders`). The landing-rank
 stagger above does not decide who passes the tunnel first when the agents' distances differ (a
@@ -26,13 +31,21 @@ at ``s_i = clip((b - p0_i)'(g_i - p0_i) / ||g_i - p0_i||^2, 0, 1)``, which the s
 ``a_0, a_1, ...`` the crossing steps are ``c_{a_0} = tau D_fastest`` and
 ``c_{a_r} = max(tau_{a_r} D_fastest, c_{a_{r-1}} + ORDER_SPACING_STEPS)``, and
 ``D_i = min(L_i, ceil(c_i / tau_i))``. Everything else is as above.
+
+**The slowest start** (``slowest=True``): ``D_i = L_i`` for every agent, each reaching its goal at
+its landing step. It is the fallback start of a problem with moving obstacles whose candidate
+starts all fail in Stage 1 (:func:`planners.mechanism.allocation.allocate`): the traffic that
+entered before is mostly ahead and lands first, and a start that takes its time stays behind it
+(measured on streams: it rescued the rounds whose fast starts failed, and as the only start it
+ended up to 14 % above the fast start's social cost, so it is not the first choice).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from planners.geometry.margins import inflation
+from planners.geometry.margins import inflation, separation_distance
+from planners.geometry.traffic import moving_positions
 from planners.problem import Problem
 
 GUESS_STAGGER_STEPS = 3
@@ -59,6 +72,23 @@ def push_out_of_obstacles(positions: np.ndarray, problem: Problem) -> np.ndarray
         safe_dist = np.where(dist > 0, dist, 1.0)
         direction = np.where(dist[:, None] > 0, offset / safe_dist[:, None], np.array([1.0, 0.0]))
         out[inside] = obs.center + direction[inside] * limit
+    return out
+
+
+def push_out_of_moving_obstacles(positions: np.ndarray, problem: Problem, landing_step: int) -> np.ndarray:
+    """Project the points of steps ``1 .. landing_step - 1`` that lie within ``2r + delta`` of a moving
+    obstacle present at the same step radially onto that disc (in the obstacles' order)."""
+    out = positions.copy()
+    centres, present = moving_positions(problem)
+    limit = separation_distance(problem)
+    steps = np.zeros(len(out), dtype=bool)
+    steps[1:landing_step] = True
+    for centre, here in zip(centres, present, strict=True):
+        offset = out - centre
+        dist = np.linalg.norm(offset, axis=-1)
+        inside = (dist < limit) & here & steps
+        direction = np.where(dist[:, None] > 0, offset / np.where(dist > 0, dist, 1.0)[:, None], [1.0, 0.0])
+        out[inside] = centre[inside] + direction[inside] * limit
     return out
 
 
@@ -118,21 +148,26 @@ def ordered_durations(problem: Problem, order) -> list[int]:
     return [max(1, min(d, L)) for d, L in zip(durations, landing, strict=True)]
 
 
-def initial_guess(problem: Problem, order=None) -> tuple[np.ndarray, np.ndarray]:
+def initial_guess(problem: Problem, order=None, slowest: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """``(states (N, T+1, 4), controls (N, T, 2))`` of the documented guess; with ``order`` (a
     permutation of the agents, first to pass first) the start timed to cross in that order. The
     landing order's start *is* the documented guess, so a search over orders that contains the
-    landing order never ends above the single guess."""
+    landing order never ends above the single guess. ``slowest``: every agent takes until its
+    landing step (the module docstring; ``order`` is then ignored)."""
     T, dt, dyn = problem.horizon, problem.dynamics.dt, problem.dynamics
     states = np.zeros((problem.n_agents, T + 1, 4))
     controls = np.zeros((problem.n_agents, T, 2))
     legacy = order is None or tuple(order) == landing_order(problem)
     durations = guess_durations(problem) if legacy else ordered_durations(problem, order)
+    if slowest:
+        durations = [a.landing_step for a in problem.agents]
     for i, (agent, duration) in enumerate(zip(problem.agents, durations, strict=True)):
         pos = smoothstep_positions(agent.x0[:2], agent.goal[:2], duration, T)
         pos = push_out_of_obstacles(pos, problem)
         pos[0] = agent.x0[:2]
         pos[duration:] = agent.goal[:2]
+        if problem.moving_obstacles:
+            pos = push_out_of_obstacles(push_out_of_moving_obstacles(pos, problem, agent.landing_step), problem)
         vel = np.zeros_like(pos)
         vel[:-1] = np.diff(pos, axis=0) / dt
         vel[0] = agent.x0[2:]
