@@ -25,6 +25,7 @@ with its environment counterpart, sharing the compact scenarios defined here.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -292,19 +293,44 @@ def test_pivot_failure_falls_back_to_zero_transfer(no_order_retries):
     assert [a["pivot_source"] for a in data["agents"]] == list(outcome.pivot_source)
 
 
+def _induced_orders_fail(monkeypatch) -> None:
+    """Every leave-one-out run from its induced orders fails (its QPs get one iteration each, a
+    real solver failure); the runs from the retried orders get the caller's options."""
+    transfers = planners.mechanism.transfers
+    allocate, retry_orders = transfers.allocate, transfers.retry_orders
+    retrying = []
+
+    def allocate_failing_induced(problem, weights, variant, options, cache, **kwargs):
+        if retrying:
+            retrying.clear()
+            return allocate(problem, weights, variant, options, cache, **kwargs)
+        return allocate(problem, weights, variant, dataclasses.replace(options, qp_max_iter=1), cache, **kwargs)
+
+    def marking_retry(*args, **kwargs):
+        orders = retry_orders(*args, **kwargs)
+        retrying.append(bool(orders))
+        return orders
+
+    monkeypatch.setattr(transfers, "allocate", allocate_failing_induced)
+    monkeypatch.setattr(transfers, "retry_orders", marking_retry)
+
+
 def test_a_failed_pivot_retries_other_passing_orders(monkeypatch):
-    """At the limit where the induced order's leave-one-out run fails, the retry from the nearest
+    """Where the induced orders' leave-one-out run fails (constructed), the retry from the nearest
     other orders finds a pivot: the agent keeps its transfer instead of silently playing P1."""
+    lam = scenarios.nominal_multipliers(3)
+    _induced_orders_fail(monkeypatch)
     monkeypatch.setattr(planners.stage1.passing_orders, "RETRY_ORDERS", 0)
-    limit = pivot_failure_limit()
-    failed = planners.run(COMPACT3, scenarios.nominal_multipliers(3), "P3", qp_max_iter=limit).failed_pivots
-    monkeypatch.undo()
-    outcome = planners.run(COMPACT3, scenarios.nominal_multipliers(3), "P3", qp_max_iter=limit)
+    without_retry = planners.run(COMPACT3, lam, "P3")
+    failed = without_retry.failed_pivots
+    assert without_retry.status is S.PIVOT_FAILED and len(failed) >= 2
+    monkeypatch.setattr(planners.stage1.passing_orders, "RETRY_ORDERS", 3)
+    outcome = planners.run(COMPACT3, lam, "P3")
     assert outcome.status is S.OK and outcome.failed_pivots == ()
     assert all(outcome.pivot_source[i] == "pipeline" for i in failed)
     # the retried runs are in the records and the calls: one more Stage 1 per retried order
     stage1 = [r for r in outcome.solver_records if r.stage == "stage1"]
-    assert len(stage1) > 1 + COMPACT3.n_agents
+    assert len(stage1) > 1 + COMPACT3.n_agents + len(failed)
 
 
 def test_pivot_failure_is_a_failure_reward_in_the_environment(no_order_retries):
