@@ -99,6 +99,8 @@ class SCPSettings:
     Screening: a QP carries the rows of items with margin ``<= screen_margin`` (m) at the
     iterate (``inf``: every row, the unscreened SCP); rows it left out that the solution violates
     by more than ``add_tol`` (m) are added and the QP re-solved. ``kkt`` is PIQP's KKT backend.
+    ``coarse_trust_region`` (m): a coarse QP keeps every position within this of the iterate, per
+    axis (``inf``: no trust region), so that a step cannot outrun the screen by far.
 
     Extrapolation (fine phase): the rows ``n'Q^m(z) >= d`` are an inner approximation for *any*
     unit directions ``n``, so a trial QP takes them from ``z^l + beta (z^l - z^{l-1})``; it is kept
@@ -122,6 +124,69 @@ class SCPSettings:
     extrapolation: float = 1.0
     kkt_tol: float = 1e-3
     extrapolation_max: float = 8.0
+    coarse_trust_region: float = float("inf")
+
+
+# -- the lifted Stage-1 NLP (stage1_solver="lifted") ----------------------------------------------
+#: IPOPT on the lifted NLP (:mod:`planners.stage1.lifted`), warm-started at the SCP's coarse end:
+#: the start's multipliers kept (a small barrier and small pushes off the bounds) and the monotone
+#: barrier rule (measured on paper-scaling N = 5 with the x100 misreport: 122 iterations, against
+#: 147 cold and 157 with the adaptive rule from the same warm start); MUMPS as for the Stage-1 NLP.
+#: The tolerances are set per solve relative to the cost gradient (:class:`LiftedSettings`).
+#: Tried and dropped, from the same warm start (iterations on that case: 122): the watchdog, more or
+#: no second-order corrections, recomputed equality multipliers, the affine corrector, filter
+#: resets, MUMPS's own scaling and orderings, small pivot tolerances (Solved_To_Acceptable_Level
+#: above the SCP), a scaled-up cost (835-2,095), a starting barrier of 1e-10 to 1e-3 (115-1,236,
+#: some in other local optima) and the directions as angles instead of norm-bounded vectors (153).
+LIFTED_IPOPT_OPTIONS: dict[str, Any] = {
+    "ipopt.print_level": 0,
+    "ipopt.sb": "yes",
+    "ipopt.mu_strategy": "monotone",
+    "ipopt.mu_init": 1e-8,
+    "ipopt.warm_start_init_point": "yes",
+    "ipopt.warm_start_bound_push": 1e-9,
+    "ipopt.warm_start_slack_bound_push": 1e-9,
+    "ipopt.warm_start_mult_bound_push": 1e-9,
+    "ipopt.constr_viol_tol": 1e-10,
+    "ipopt.mumps_permuting_scaling": 0,
+    "ipopt.mumps_scaling": 0,
+    "ipopt.mumps_pivot_order": 2,
+    "print_time": False,
+}
+
+#: IPOPT on the lifted NLP started cold (IPOPT's own initial barrier, adaptive rule and multipliers),
+#: an option of :func:`planners.stage1.fine.lifted_reference`
+LIFTED_REFERENCE_OPTIONS: dict[str, Any] = {
+    "ipopt.warm_start_init_point": "no",
+    "ipopt.mu_strategy": "adaptive",
+    "ipopt.mu_init": 0.1,
+}
+
+
+@dataclass(frozen=True)
+class LiftedSettings:
+    """Settings of the lifted Stage 1 (:mod:`planners.stage1.fine`): the SCP's coarse phase, then IPOPT
+    on the lifted NLP over the screened items, with check-and-add over every item.
+
+    ``screen_margin`` (m): the lifted NLP carries the items with margin at most this at the coarse
+    end, and those of the coarse phase's last QP; ``add_margin`` (m): after a solve, the items left
+    out whose margin at the solution is at most this are added and IPOPT restarts from the solution,
+    at most ``max_restarts`` times; a solution is *certified* when every item's margin with its best
+    separating direction is at least ``-certify_tol`` (m). ``ipopt_tol``: IPOPT's dual and
+    complementarity tolerances relative to the largest cost gradient;
+    ``kkt_tol``: the scaled KKT residual (:func:`planners.stage1.lifted.kkt_residual`) a solution must
+    reach; ``max_iterations``: IPOPT's iteration limit per solve; ``coarse_trust_region`` (m): the
+    coarse phase's :attr:`SCPSettings.coarse_trust_region`.
+    """
+
+    screen_margin: float = 1.0
+    add_margin: float = 0.1
+    max_restarts: int = 10
+    certify_tol: float = 1e-9
+    ipopt_tol: float = 1e-7
+    kkt_tol: float = 1e-6
+    max_iterations: int = 1000
+    coarse_trust_region: float = float("inf")
 
 
 # -- QP profiles and their retry chains -------------------------------------------------------------
