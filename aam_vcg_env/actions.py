@@ -81,3 +81,13 @@ class ActionCodec:
         if np.any(np.abs(np.array(self.grid)[idx] / lam - 1.0) > 1e-9):
             raise ValueError(f"multiplier {lam.tolist()} is not on the grid {list(self.grid)}")
         return int(idx[0]) if self.n_terms == 1 else idx.astype(np.int64)
+
+
+def check_step_actions(agents: list[str], actions: dict) -> None:
+    """A step's ``actions`` name every live agent in ``agents`` and no other (``ValueError`` names them)."""
+    missing = [a for a in agents if a not in actions]
+    if missing:
+        raise ValueError(f"actions missing for {missing}")
+    extra = sorted(set(actions) - set(agents))
+    if extra:
+        raise ValueError(f"actions for unknown or finished agents {extra}")

@@ -28,7 +28,7 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
 import planners
-from aam_vcg_env.actions import ActionCodec
+from aam_vcg_env.actions import ActionCodec, check_step_actions
 from aam_vcg_env.config import make_config
 from aam_vcg_env.generators import ScenarioGenerator, make_generator
 from aam_vcg_env.infos import MISSING, NOT_RUN, NOT_RUN_NAME, RunInfo, missing_multiplier, number
@@ -128,12 +128,7 @@ class LandingParallelEnv(ParallelEnv):
     def step(self, actions: dict[str, Any]):
         if not self.agents:
             raise RuntimeError("step() called on a finished episode: call reset() first")
-        missing = [a for a in self.agents if a not in actions]
-        if missing:
-            raise ValueError(f"actions missing for {missing}")
-        extra = sorted(set(actions) - set(self.agents))
-        if extra:
-            raise ValueError(f"actions for unknown or finished agents {extra}")
+        check_step_actions(self.agents, actions)
         multipliers = np.array([self.codec.to_multiplier(actions[a], a) for a in self.agents])
         outcome = self.evaluate(multipliers)
         rewards_arr = self.reward_fn(outcome, self.scale, lambda i: self._truthful_outcome(multipliers, i))

@@ -31,7 +31,7 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
 import planners
-from aam_vcg_env.actions import ActionCodec
+from aam_vcg_env.actions import ActionCodec, check_step_actions
 from aam_vcg_env.config import ACTION_TYPES, RENDER_MODES, REPORTS
 from aam_vcg_env.infos import MISSING, NOT_RUN, InfoField, missing_multiplier, number
 from aam_vcg_env.rewards import USABLE_BY_PIVOT_FAILURE, utility_scale
@@ -215,12 +215,7 @@ class StreamParallelEnv(ParallelEnv):
     def step(self, actions: dict[str, Any]):
         if self._plan is None:
             raise RuntimeError("step() called on a finished episode: call reset() first")
-        missing = [a for a in self.agents if a not in actions]
-        if missing:
-            raise ValueError(f"actions missing for {missing}")
-        extra = sorted(set(actions) - set(self.agents))
-        if extra:
-            raise ValueError(f"actions for unknown or finished agents {extra}")
+        check_step_actions(self.agents, actions)
         plan, acted = self._plan, list(self.agents)
         for agent in acted:
             self._reports[self.possible_agents.index(agent)] = self.codec.to_multiplier(actions[agent], agent)

@@ -61,9 +61,13 @@ def load(path: str | Path, allow_unknown_keys: bool = False) -> Problem:
 
 def save(problem: Problem, path: str | Path) -> Path:
     """Write ``problem`` as JSON or YAML (by extension)."""
+    return write_data_file(problem_to_dict(problem), path)
+
+
+def write_data_file(data: dict, path: str | Path) -> Path:
+    """Write ``data`` to ``path`` as YAML (``.yaml``/``.yml``) or JSON, creating its folder."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    data = problem_to_dict(problem)
     if path.suffix.lower() in (".yaml", ".yml"):
         import yaml
 

@@ -23,14 +23,13 @@ Stream files (JSON, or YAML by extension) have the fields of :func:`planners.str
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
 from planners.errors import ValidationError, finite_number
 from planners.problem import Obstacle
-from planners.scenarios.files import SUFFIXES, read_mapping
+from planners.scenarios.files import SUFFIXES, read_mapping, write_data_file
 from planners.scenarios.paper import MONTECARLO_RANGES, NOMINAL_Q, NOMINAL_R, PAPER_DYNAMICS, PAPER_RADIUS, TUNNEL
 from planners.streams.data import Arrival, Stream, stream_from_dict, stream_to_dict
 
@@ -178,13 +177,4 @@ def load_stream(path: str | Path, allow_unknown_keys: bool = False) -> Stream:
 
 def save_stream(stream: Stream, path: str | Path) -> Path:
     """Write ``stream`` as JSON or YAML (by extension)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    data = stream_to_dict(stream)
-    if path.suffix.lower() in (".yaml", ".yml"):
-        import yaml
-
-        path.write_text(yaml.safe_dump(data, sort_keys=False))
-    else:
-        path.write_text(json.dumps(data, indent=1))
-    return path
+    return write_data_file(stream_to_dict(stream), path)
