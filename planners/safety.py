@@ -45,7 +45,7 @@ import numpy as np
 
 from planners.geometry.bezier import bezier_control_points, bezier_min_norm, hull_distance
 from planners.geometry.traffic import moving_control_points, moving_positions
-from planners.problem import Problem
+from planners.problem import Dynamics, Problem
 
 SAFETY_TOLERANCE = 1e-6  # metres (and m/s, m/s^2): solver tolerance allowed on every check
 
@@ -79,6 +79,19 @@ class SafetyReport:
     min_moving_separation: float = float("inf")
     min_moving_separation_continuous: float = float("inf")
     min_moving_separation_certified: float = float("inf")
+
+
+def limit_violations(speed: float, control: float, residual: float, dynamics: Dynamics, tol: float) -> list[str]:
+    """The flight-limit violations of a plan: largest speed component over ``v_max``, largest control
+    over ``u_max``, dynamics residual over ``tol`` (written so that a NaN is a violation)."""
+    violations = []
+    if not speed <= dynamics.v_max + tol:
+        violations.append(f"speed {speed:.6g} m/s > v_max = {dynamics.v_max:g}")
+    if not control <= dynamics.u_max + tol:
+        violations.append(f"control {control:.6g} > u_max = {dynamics.u_max:g}")
+    if not residual <= tol:
+        violations.append(f"dynamics residual {residual:.3g} > {tol:g}")
+    return violations
 
 
 def continuous_margins(problem: Problem, states: np.ndarray) -> tuple[float, float, float, float]:
@@ -183,12 +196,7 @@ def check_safety(
         violations.append(f"distance to a moving obstacle {moving:.6g} m < 2r = {2 * r:g} m")
     if continuous and not moving_c >= 2 * r - tol:
         violations.append(f"continuous-time distance to a moving obstacle {moving_c:.6g} m < 2r = {2 * r:g} m")
-    if not max_speed <= dyn.v_max + tol:
-        violations.append(f"speed {max_speed:.6g} m/s > v_max = {dyn.v_max:g}")
-    if not max_control <= dyn.u_max + tol:
-        violations.append(f"control {max_control:.6g} > u_max = {dyn.u_max:g}")
-    if not residual <= tol:
-        violations.append(f"dynamics residual {residual:.3g} > {tol:g}")
+    violations += limit_violations(max_speed, max_control, residual, dyn, tol)
     if not boundary <= tol:
         violations.append(f"start/landing error {boundary:.3g} > {tol:g}")
     return SafetyReport(

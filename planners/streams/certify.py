@@ -21,7 +21,7 @@ import numpy as np
 
 from planners.geometry.bezier import bezier_control_points, bezier_min_norm, hull_distance
 from planners.problem import Dynamics, Obstacle
-from planners.safety import SAFETY_TOLERANCE
+from planners.safety import SAFETY_TOLERANCE, limit_violations
 
 
 @dataclass(frozen=True)
@@ -105,12 +105,7 @@ def certify_flights(
         violations.append(f"pairwise distance {sep_c:.6g} m < 2r = {2 * r:g} m between samples (aircraft {worst})")
     if not min(clear, clear_c) >= r - tol:
         violations.append(f"wall clearance {min(clear, clear_c):.6g} m < r = {r:g} m")
-    if not speed <= dynamics.v_max + tol:
-        violations.append(f"speed {speed:.6g} m/s > v_max = {dynamics.v_max:g}")
-    if not control <= dynamics.u_max + tol:
-        violations.append(f"control {control:.6g} > u_max = {dynamics.u_max:g}")
-    if not residual <= tol:
-        violations.append(f"dynamics residual {residual:.3g} > {tol:g}")
+    violations += limit_violations(speed, control, residual, dynamics, tol)
     return StreamSafety(
         float(sep), float(sep_c), float(sep_lb), float(clear), float(clear_c), speed, control, residual, pairs, worst,
         not violations, tuple(violations),
