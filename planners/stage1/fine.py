@@ -30,16 +30,11 @@ import numpy as np
 
 from planners.problem import Problem
 from planners.results import SolveRecord, Stage1Result, TrajectorySet
-from planners.solvers.bounds import trajectory_bounds
-from planners.solvers.piqp_sparse import PiqpQP
 from planners.solvers.settings import (
-    PIQP_REGULARIZATION_FLOOR,
-    SCP_QP_MAX_ITER,
     LiftedSettings,
     SCPSettings,
 )
 from planners.stage1.lifted import LiftedNLP, LiftedPoint, LiftedSolution, kkt_residual, solve_lifted_ipopt
-from planners.stage1.matrices import cost_matrices, dynamics_matrix
 from planners.stage1.nlp import CentralShape, total_cost
 from planners.stage1.scp import CentralSCP, CoarseEnd
 
@@ -130,7 +125,7 @@ class CentralLifted:
         point, report = self.fine(problem, end.data, end)
         self.last_report = report
         if point is None:
-            fallback = self.scp.solve(problem, weights, guess)
+            fallback = self.scp.resume()  # the plain SCP from the guess, its coarse phase not run again
             status = (
                 f"scp after lifted ({report.status}, KKT {report.kkt:.1e}, margin {report.margin:.1e}): "
                 f"{fallback.record.return_status}"
@@ -167,26 +162,11 @@ def lifted_reference(
     ``options`` over them (``planners.solvers.settings.LIFTED_REFERENCE_OPTIONS``: a cold start).
     Returns the objective ``sum_i J_i`` at IPOPT's end point and IPOPT's solution."""
     settings = settings or LiftedSettings()
-    scp = CentralSCP(shape)
-    rows, layout = scp.rows, scp.layout
-    z = layout.pack(trajectories.states, trajectories.controls)
-    required = rows.required(problem)
-    relative = rows.relative(problem, z)
-    directions = rows.directions(relative)
-    items = np.flatnonzero(rows.margins(relative, directions, required) <= settings.screen_margin)
-    scale = 1.0 / max(total_cost(problem, weights, trajectories), 1.0)
-    lbz, ubz = trajectory_bounds(layout, problem.agents, problem.dynamics)
-    P, q = cost_matrices(layout, problem, weights, scale)
-    D = dynamics_matrix(layout, problem.dynamics)
-    data = {"P": P, "q": q, "D": D, "lbz": lbz, "ubz": ubz}
-    G, lower = rows.rows(problem, items, directions, required)
-    qp = PiqpQP(SCPSettings().fine_eps, SCP_QP_MAX_ITER, PIQP_REGULARIZATION_FLOOR, SCPSettings().kkt)
-    sol = qp.solve(P, q, D, np.zeros(D.shape[0]), G, lower, np.full(len(lower), np.inf), lbz, ubz)
-    M = rows.rows_per_item
-    lam = np.maximum(sol.row_duals[: len(lower)], 0.0).reshape(-1, M)
-    sigma = 0.5 * np.maximum(np.sum(lam * np.einsum("kmc,kc->km", relative[items], directions[items]), axis=1), 0.0)
-    y = None if sol.equality_duals is None else -sol.equality_duals
-    nlp = LiftedNLP.build(rows, problem, data, items, required)
-    solution = solve_lifted_ipopt(nlp, LiftedPoint(z, directions[items], lam, sigma, y), settings, options)
-    end = TrajectorySet(*layout.split(solution.point.z))
-    return float(total_cost(problem, weights, end)), solution
+    lifted = CentralLifted(shape, settings)
+    end = lifted.scp.fine_qp_at(problem, weights, trajectories, settings.screen_margin)
+    required = lifted.rows.required(problem)
+    items, start = lifted.start(problem, end, required)
+    nlp = LiftedNLP.build(lifted.rows, problem, end.data, items, required)
+    solution = solve_lifted_ipopt(nlp, start, settings, options)
+    end_point = TrajectorySet(*lifted.layout.split(solution.point.z))
+    return float(total_cost(problem, weights, end_point)), solution

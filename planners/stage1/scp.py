@@ -109,6 +109,7 @@ class CentralSCP:
         self._trial_qp = PiqpQP(settings.fine_eps, **{**qp, "max_iter": SCP_TRIAL_MAX_ITER})
         self.qp_solves = 0  # QPs solved over the life of this solver (profiling)
         self.coarse_end: CoarseEnd | None = None  # set by a solve with coarse_only
+        self._paused: tuple[_Run, _State, int] | None = None  # where it stopped, for resume()
 
     def _qp(
         self, qp: PiqpQP, data: dict, G: sp.csc_matrix, lower: np.ndarray, penalty: float | None
@@ -179,7 +180,7 @@ class CentralSCP:
         """Iterate QPs from ``guess`` until the cost and the step settle.
 
         With ``coarse_only`` it stops where the fine phase would start (status ``coarse_finished``,
-        a success) and leaves that point in :attr:`coarse_end`.
+        a success) and leaves that point in :attr:`coarse_end`; :meth:`resume` goes on from there.
 
         On success the converged iterate is returned. On failure (a QP fails, or the iteration
         limit) the *last feasible iterate* is returned (every separation row within
@@ -187,12 +188,38 @@ class CentralSCP:
         fallback started from it stays in the same basin."""
         for solver in (self._coarse_qp, self._fine_qp, self._elastic_qp, self._trial_qp):
             solver.reset()  # a solve never depends on the solves before it (a shared MechanismCache)
-        self.coarse_end = None
+        self.coarse_end = self._paused = None
         run = _Run.build(self, problem, weights, guess)
         state = _State(run.z0, self._coarse_qp, self.settings.extrapolation, self.settings.elastic_penalty)
+        return self._iterate(run, state, 1, coarse_only)
+
+    def resume(self) -> Stage1Result:
+        """Go on from where the last ``coarse_only`` solve stopped to the SCP's own end: the iterates of
+        one uninterrupted :meth:`solve` (its QPs are not used in between), without its coarse phase again."""
+        if self._paused is None:
+            raise RuntimeError("resume() needs a solve with coarse_only that stopped at the fine phase")
+        (run, state, iteration), self._paused = self._paused, None
+        return self._iterate(run, state, iteration + 1, False)
+
+    def fine_qp_at(self, problem: Problem, weights, trajectories: TrajectorySet, screen_margin: float) -> CoarseEnd:
+        """The fine QP at ``trajectories`` over the items with margin at most ``screen_margin`` (m) there,
+        their best separating directions fixed, as a :class:`CoarseEnd` at ``trajectories`` (not at the
+        QP's solution): the multipliers a lifted solve from that point starts with."""
+        run = _Run.build(self, problem, weights, trajectories)
+        z = self.layout.pack(trajectories.states, trajectories.controls)
+        relative = self.rows.relative(problem, z)
+        directions = self.rows.directions(relative)
+        items = np.flatnonzero(self.rows.margins(relative, directions, run.required) <= screen_margin)
+        G, lower = self.rows.rows(problem, items, directions, run.required)
+        _, _, solution = self._qp(self._fine_qp, run.data, G, lower, None)
+        return CoarseEnd(z, run.scale, items, solution.row_duals[: len(lower)], solution, run.data)
+
+    def _iterate(self, run: _Run, state: _State, first: int, coarse_only: bool) -> Stage1Result:
+        """The SCP loop from iteration ``first`` (docstring of :meth:`solve`)."""
+        problem = run.problem
         started = time.perf_counter()
-        status, success, iteration = "max_iterations", False, 0
-        for iteration in range(1, self.settings.max_iterations + 1):
+        status, success, iteration = "max_iterations", False, first - 1
+        for iteration in range(first, self.settings.max_iterations + 1):
             directions, margins = self._margins(problem, state.z, run.required)
             if margins.min(initial=np.inf) >= -self.settings.feasibility_tol:
                 state.feasible, state.feasible_iteration = state.z, iteration - 1
@@ -210,6 +237,7 @@ class CentralSCP:
                 break
             if coarse_only and state.qp is self._fine_qp:
                 self.coarse_end = CoarseEnd(state.z, run.scale, step.items, step.duals, step.solution, run.data)
+                self._paused = (run, state, iteration)
                 status, success = "coarse_finished", True
                 break
         return self._result(run, state, status, success, iteration, time.perf_counter() - started)
