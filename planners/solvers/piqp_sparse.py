@@ -10,7 +10,9 @@ pattern is a new ``setup()``. CasADi's ``conic("piqp")`` plugin runs the setup o
 from __future__ import annotations
 
 import logging
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import piqp
@@ -20,6 +22,8 @@ from planners.solvers.settings import SCP_EPS_REL_DIVISOR
 
 _log = logging.getLogger(__name__)
 KKT_SOLVERS = ("sparse_ldlt", "sparse_multistage")
+#: the names of PIQP's settings
+_SETTING_NAMES = tuple(name for name in dir(piqp.SparseSolver().settings) if not name.startswith("_"))
 
 
 @dataclass(frozen=True)
@@ -41,19 +45,37 @@ def _pattern(*matrices: sp.csc_matrix) -> tuple:
 
 
 class PiqpQP:
-    """One PIQP sparse solver with fixed settings, re-``setup()`` only when the pattern changes.
+    """One PIQP sparse solver with fixed ``settings`` (PIQP's attribute names over its defaults,
+    ``kkt_solver`` by name), re-``setup()`` only when the pattern changes. :meth:`scp` makes the
+    SCP's (the values it uses and why: :mod:`planners.solvers.settings`)."""
 
-    ``eps`` is PIQP's absolute tolerance (its relative one is ``eps / SCP_EPS_REL_DIVISOR``),
-    ``reg_lower_limit`` its regularization floor, ``kkt`` its KKT backend (the values the SCP uses
-    and why: :mod:`planners.solvers.settings`)."""
-
-    def __init__(self, eps: float, max_iter: int, reg_lower_limit: float, kkt: str):
-        if kkt not in KKT_SOLVERS:
-            raise ValueError(f"kkt: expected one of {KKT_SOLVERS}, got {kkt!r}")
-        self.eps, self.max_iter, self.reg_lower_limit, self.kkt = eps, max_iter, reg_lower_limit, kkt
+    def __init__(self, settings: Mapping[str, Any]):
+        unknown = sorted(set(settings) - set(_SETTING_NAMES))
+        if unknown:
+            raise ValueError(f"{unknown[0]}: not a PIQP setting (known: {sorted(_SETTING_NAMES)})")
+        kkt = settings.get("kkt_solver", "sparse_ldlt")
+        if not isinstance(getattr(piqp, str(kkt), None), type(piqp.sparse_ldlt)):
+            raise ValueError(f"kkt_solver: not one of PIQP's KKT solvers, got {kkt!r}")
+        self.settings = {"verbose": False, **settings}
         self._solver: piqp.SparseSolver | None = None
         self._key: tuple | None = None
         self.setups = 0
+
+    @classmethod
+    def scp(cls, eps: float, max_iter: int, reg_lower_limit: float, kkt: str) -> PiqpQP:
+        """The SCP's solver: absolute tolerance ``eps`` (relative ``eps / SCP_EPS_REL_DIVISOR``), the
+        regularization floor ``reg_lower_limit``, the KKT backend ``kkt`` (one of :data:`KKT_SOLVERS`)."""
+        if kkt not in KKT_SOLVERS:
+            raise ValueError(f"kkt: expected one of {KKT_SOLVERS}, got {kkt!r}")
+        return cls({
+            "eps_abs": eps, "eps_rel": eps / SCP_EPS_REL_DIVISOR, "max_iter": max_iter,
+            "reg_lower_limit": reg_lower_limit, "kkt_solver": kkt,
+        })  # fmt: skip
+
+    @property
+    def eps(self) -> float:
+        """PIQP's absolute tolerance."""
+        return float(self.settings["eps_abs"])
 
     def reset(self) -> None:
         """Forget the setup: the next solve sets up afresh. PIQP's ``update()`` keeps state from the
@@ -63,11 +85,8 @@ class PiqpQP:
 
     def _new_solver(self) -> piqp.SparseSolver:
         solver = piqp.SparseSolver()
-        s = solver.settings
-        s.verbose = False
-        s.eps_abs, s.eps_rel = self.eps, self.eps / SCP_EPS_REL_DIVISOR
-        s.max_iter, s.reg_lower_limit = self.max_iter, self.reg_lower_limit
-        s.kkt_solver = getattr(piqp, self.kkt)
+        for name, value in self.settings.items():
+            setattr(solver.settings, name, getattr(piqp, value) if name == "kkt_solver" else value)
         return solver
 
     def solve(

@@ -202,12 +202,17 @@ class QpProfile:
     backend: QpBackend
     piqp: tuple[tuple[str, Any], ...] = ()
 
+    def piqp_settings(self, max_iter: int) -> dict[str, Any]:
+        """PIQP's settings of this profile with the limit ``max_iter`` (``kkt_solver`` by name)."""
+        if self.backend != "piqp":
+            raise ValueError(f"profile {self.name!r} is not a PIQP profile")
+        return {**PIQP_QP_SETTINGS, "max_iter": max_iter, **dict(self.piqp)}
+
     def casadi_options(self, max_iter: int) -> dict[str, Any]:
         """The options of ``casadi.qpsol`` (PIQP) or ``casadi.nlpsol`` (IPOPT) with the limit ``max_iter``."""
         if self.backend == "ipopt":
             return {**IPOPT_QP_OPTIONS, "ipopt.max_iter": max_iter}
-        piqp = {**PIQP_QP_SETTINGS, "max_iter": max_iter, **dict(self.piqp)}
-        return {"error_on_fail": False, "print_time": False, "piqp": piqp}
+        return {"error_on_fail": False, "print_time": False, "piqp": self.piqp_settings(max_iter)}
 
 
 PIQP = QpProfile("piqp", "piqp")

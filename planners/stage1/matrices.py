@@ -10,10 +10,12 @@ and the dynamics ``x_{i,k+1} - A x_{i,k} - B u_{i,k} = 0`` are the rows ``D z = 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import scipy.sparse as sp
 
-from planners.problem import Dynamics, Problem
+from planners.problem import AgentSpec, Dynamics
 from planners.solvers.layout import TrajectoryLayout
 
 
@@ -33,12 +35,12 @@ def _csc(entries: list[tuple[np.ndarray, ...]], shape: tuple[int, int]) -> sp.cs
 
 
 def cost_matrices(
-    layout: TrajectoryLayout, problem: Problem, weights, scale: float
+    layout: TrajectoryLayout, agents: Sequence[AgentSpec], weights, scale: float
 ) -> tuple[sp.csc_matrix, np.ndarray]:
-    """``(triu(P), q)`` of ``scale * sum_i J_i(z; weights_i)`` (see the module docstring)."""
+    """``(triu(P), q)`` of ``scale * sum_i J_i(z; weights_i)`` over ``agents`` (see the module docstring)."""
     s_idx, u_idx, T = layout.state_index, layout.control_index, layout.horizon
     entries, q = [], np.zeros(layout.size)
-    for i, agent in enumerate(problem.agents):
+    for i, agent in enumerate(agents):
         Q, Qf, R = (2 * scale * np.asarray(w, dtype=float) for w in weights[i])
         for index, block in ((s_idx[i, :T], Q), (s_idx[i, T:], Qf), (u_idx[i], R)):
             entries.append(_blocks(index, index, block))

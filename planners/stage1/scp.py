@@ -102,11 +102,11 @@ class CentralSCP:
         self.layout = TrajectoryLayout(shape.n_agents, shape.horizon)
         self.rows = SeparationRows(self.layout, shape.n_obstacles, shape.dt, shape.inter_sample, shape.moving)
         qp = {"max_iter": SCP_QP_MAX_ITER, "reg_lower_limit": PIQP_REGULARIZATION_FLOOR, "kkt": settings.kkt}
-        self._coarse_qp = PiqpQP(settings.coarse_eps, **qp)
-        self._fine_qp = PiqpQP(settings.fine_eps, **qp)
-        self._elastic_qp = PiqpQP(settings.coarse_eps, **qp)
+        self._coarse_qp = PiqpQP.scp(settings.coarse_eps, **qp)
+        self._fine_qp = PiqpQP.scp(settings.fine_eps, **qp)
+        self._elastic_qp = PiqpQP.scp(settings.coarse_eps, **qp)
         # an extrapolated step is only a trial: one that PIQP cannot solve quickly is dropped
-        self._trial_qp = PiqpQP(settings.fine_eps, **{**qp, "max_iter": SCP_TRIAL_MAX_ITER})
+        self._trial_qp = PiqpQP.scp(settings.fine_eps, **{**qp, "max_iter": SCP_TRIAL_MAX_ITER})
         self.qp_solves = 0  # QPs solved over the life of this solver (profiling)
         self.coarse_end: CoarseEnd | None = None  # set by a solve with coarse_only
         self._paused: tuple[_Run, _State, int] | None = None  # where it stopped, for resume()
@@ -374,7 +374,7 @@ class _Run:
         lbz, ubz = trajectory_bounds(layout, problem.agents, problem.dynamics)
         z0 = np.clip(layout.pack(guess.states, guess.controls), lbz, ubz)
         scale = 1.0 / max(total_cost(problem, weights, guess), 1.0)  # the cost of order one at the start
-        P, q = cost_matrices(layout, problem, weights, scale)
+        P, q = cost_matrices(layout, problem.agents, weights, scale)
         D = dynamics_matrix(layout, problem.dynamics)
         data = {"P": P, "q": q, "D": D, "b": np.zeros(D.shape[0]), "lbz": lbz, "ubz": ubz}
         positions = layout.state_index[..., :2].ravel()

@@ -81,7 +81,7 @@ class FailsFirstSolve:
 
     def __init__(self, qp: PiqpQP) -> None:
         self.qp, self.armed = qp, True
-        self.stalled = PiqpQP(qp.eps, max_iter=1, reg_lower_limit=qp.reg_lower_limit, kkt=qp.kkt)
+        self.stalled = PiqpQP({**qp.settings, "max_iter": 1})
         self.failed = 0
 
     def reset(self) -> None:
