@@ -34,7 +34,7 @@ slide along the current normal). Any unit direction gives an inner approximation
 phase a trial QP uses the directions at an extrapolated point and is kept only if it lowers the
 cost (:class:`planners.solvers.settings.SCPSettings`).
 
-The matrices are numeric (:mod:`planners.stage1.matrices`), the QPs solved by PIQP's own API
+The matrices are numeric (:mod:`planners.solvers.matrices`), the QPs solved by PIQP's own API
 (:mod:`planners.solvers.piqp_sparse`). One solve's data is a :class:`_Run`, its iterate a :class:`_State`.
 
 Over 350 lines: the loop, its named steps, the coarse-phase hook the lifted Stage 1 starts from
@@ -55,9 +55,9 @@ from planners.problem import Problem
 from planners.results import SolveRecord, Stage1Result, TrajectorySet
 from planners.solvers.bounds import trajectory_bounds
 from planners.solvers.layout import TrajectoryLayout
+from planners.solvers.matrices import cost_matrices, dynamics_matrix
 from planners.solvers.piqp_sparse import PiqpQP, QPSolution
 from planners.solvers.settings import PIQP_REGULARIZATION_FLOOR, SCP_QP_MAX_ITER, SCP_TRIAL_MAX_ITER, SCPSettings
-from planners.stage1.matrices import cost_matrices, dynamics_matrix
 from planners.stage1.nlp import CentralShape, total_cost
 from planners.stage1.rows import SeparationRows
 
