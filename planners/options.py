@@ -14,7 +14,7 @@ from typing import Any, Literal, get_args, get_type_hints
 import numpy as np
 
 from planners.errors import ValidationError, finite_number
-from planners.solvers.settings import NLP_MAX_ITER, QP_MAX_ITER, QpBackend
+from planners.solvers.settings import CORRIDOR_SCREEN_MARGIN, NLP_MAX_ITER, QP_MAX_ITER, QpBackend
 from planners.variants import VARIANT_SPECS
 
 PivotMode = Literal["pipeline", "best"]
@@ -109,6 +109,11 @@ class MechanismOptions:
         stage1_max_iter: IPOPT's iteration limit in Stage 1 (the NLP, and the fallback of SCP).
             Hitting it is the status ``stage1_failed`` (``Maximum_Iterations_Exceeded``).
         qp_max_iter: iteration limit of every corridor / joint QP (PIQP, and IPOPT's fallback).
+        corridor_screen_margin: the agent-level corridor QPs (Stage 2, the final re-solve, the
+            execution) start with the rows of the items (other agent or obstacle, step) whose least
+            slack at the guess is at most this (m), and add the rows their solution violates until
+            every row holds (:mod:`planners.corridors.screened_qp`): the same QP's solution with
+            fewer rows. ``inf``: every row from the start (the symbolic QP); IPOPT's QPs carry every row.
         stage1_orders: the candidate passing orders Stage 1 starts from
             (:mod:`planners.stage1.passing_orders`): ``"guess"`` (the single documented start), an integer
             ``K`` (the landing order, then the ``K - 1`` orders nearest to it) or ``"all"``. The
@@ -129,6 +134,7 @@ class MechanismOptions:
     continuous_safety: bool | None = None
     stage1_max_iter: int = NLP_MAX_ITER
     qp_max_iter: int = QP_MAX_ITER
+    corridor_screen_margin: float = CORRIDOR_SCREEN_MARGIN
     stage1_orders: str | int | None = None
 
     def __post_init__(self) -> None:
@@ -151,6 +157,10 @@ class MechanismOptions:
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                 raise ValidationError(name, f"must be an integer >= 1, got {value!r}")
             object.__setattr__(self, name, int(value))
+        margin = self.corridor_screen_margin
+        if isinstance(margin, bool) or not isinstance(margin, (int, float, np.floating)) or not margin >= 0:
+            raise ValidationError("corridor_screen_margin", f"must be a number >= 0 (m) or inf, got {margin!r}")
+        object.__setattr__(self, "corridor_screen_margin", float(margin))
         if self.stage1_orders is not None:
             check_orders_setting(self.stage1_orders)
 

@@ -99,6 +99,30 @@ class CorridorData:
         )
 
 
+def least_mixing(rows: CorridorData, states: np.ndarray, dt: float, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """``(n_others, T+1)``: each ``mu_ab,k`` the least value in ``[low, high]`` for which agent ``a``'s
+    trajectory ``states (T+1, 4)`` satisfies the item's rows, ``max_m (n'P^m - s^m + r_c) / d^m``.
+
+    This is the Stage-2 tie-break's own answer for the trajectory a corridor QP returns (the least
+    space that attains it): the QP's ``mu`` carries only the tie-break's tiny gradient, so an
+    interior-point solver leaves it wherever its tolerance stops (up to 0.2 apart between two
+    formulations of the same QP, or two CPUs), while this is a function of the trajectory."""
+
+    def need(normal, offset, gap, points):  # (n_b, K, 2), (n_b, K), (n_b, K), (K, 2)
+        lhs = np.einsum("bkc,kc->bk", normal, points) - offset
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(gap > 0, lhs / np.where(gap > 0, gap, 1.0), -np.inf)
+
+    positions = states[:, :2]
+    mu = need(rows.normal, rows.offset, rows.gap, positions)
+    if rows.interval_normal is not None:
+        points = (positions[:-1], positions[:-1] + 0.5 * dt * states[:-1, 2:], positions[1:])
+        for m, point in enumerate(points):
+            interval = need(rows.interval_normal, rows.interval_offset[..., m], rows.interval_gap[..., m], point)
+            mu[:, :-1] = np.maximum(mu[:, :-1], interval)
+    return np.clip(mu, low, high)
+
+
 class CorridorQP:
     """The corridor QP of one shape, built once; :meth:`solve` per agent and stage."""
 

@@ -20,8 +20,9 @@ from dataclasses import replace
 import numpy as np
 
 from planners.cache import MechanismCache
-from planners.corridors.corridor_qp import CorridorData, CorridorQP, CorridorShape
+from planners.corridors.corridor_qp import CorridorData, CorridorQP, CorridorShape, least_mixing
 from planners.corridors.joint_qp import JointCorridorQP, JointShape
+from planners.corridors.screened_qp import ScreenedCorridorQP, ScreenedShape
 from planners.cost import trajectory_cost
 from planners.geometry.halfspaces import Halfspaces, build_halfspaces, nominal_margins, reconcile_mixing
 from planners.geometry.margins import corridor_gap
@@ -31,7 +32,7 @@ from planners.problem import Problem, Weights
 from planners.results import AgentPlan, Allocation, SolveRecord, TrajectorySet
 from planners.safety import pairwise_min_distance
 from planners.solvers.retries import with_fallbacks
-from planners.solvers.settings import CORRIDOR_QP_CHAIN, JOINT_QP_CHAIN
+from planners.solvers.settings import CORRIDOR_QP_CHAIN, JOINT_QP_CHAIN, QP_PROFILES
 from planners.stage1.initial_guess import initial_guess
 from planners.stage1.passing_orders import Order, candidate_orders
 from planners.stage1.solve import solve_stage1
@@ -42,9 +43,13 @@ from planners.variants import VARIANT_SPECS
 # -- stages --------------------------------------------------------------------------------------
 def corridor_solver(problem: Problem, cache: MechanismCache, profile: str, options: MechanismOptions, fixed: bool):
     """The agent-level corridor QP of ``problem``'s shape and QP ``profile`` from ``cache`` (``fixed``:
-    ``mu`` a parameter)."""
+    ``mu`` a parameter): with screened rows (:mod:`planners.corridors.screened_qp`) for a PIQP profile
+    and a finite ``options.corridor_screen_margin``, else the symbolic QP with every row."""
     dims = (problem.horizon, problem.n_agents - 1, obstacle_count(problem), problem.dynamics.dt, profile)
-    return cache.solver(CorridorQP, CorridorShape(*dims, options.inter_sample_safety, options.qp_max_iter, fixed))
+    shape = CorridorShape(*dims, options.inter_sample_safety, options.qp_max_iter, fixed)
+    if np.isfinite(options.corridor_screen_margin) and QP_PROFILES[profile].backend == "piqp":
+        return cache.solver(ScreenedCorridorQP, ScreenedShape(shape, options.corridor_screen_margin))
+    return cache.solver(CorridorQP, shape)
 
 
 def claim_mixing(
@@ -82,7 +87,8 @@ def claim_mixing(
                 tie_break=options.tie_break,
             ),
         )
-        claimed[a, others] = plan.mixing
+        rows = CorridorData.for_agent(halfspaces, a)
+        claimed[a, others] = least_mixing(rows, plan.states, problem.dynamics.dt, low[a, others], high[a, others])
         records.append(plan.record)
     return claimed, records
 

@@ -15,6 +15,7 @@ import pytest
 import planners
 from planners.corridors.corridor_qp import CorridorQP
 from planners.corridors.joint_qp import JointCorridorQP
+from planners.corridors.screened_qp import ScreenedCorridorQP
 from planners.results import SolveRecord
 from planners.solvers.retries import with_fallbacks
 from planners.solvers.settings import CORRIDOR_QP_CHAIN, PIQP_CONDENSED, PIQP_FLOOR
@@ -103,6 +104,8 @@ class StallingCache(planners.MechanismCache):
     def solver(self, kind, shape):
         if kind in (CorridorQP, JointCorridorQP) and shape.profile in self.stalled:
             shape = replace(shape, max_iter=STALL)
+        if kind is ScreenedCorridorQP and shape.corridor.profile in self.stalled:
+            shape = replace(shape, corridor=replace(shape.corridor, max_iter=STALL))
         return super().solver(kind, shape)
 
 
