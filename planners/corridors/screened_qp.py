@@ -51,17 +51,81 @@ class ScreenedShape:
 
 
 @dataclass(frozen=True, eq=False)
-class _Rows:
-    """Every row of one solve as ``G z <= h`` (pair rows, ``- gap mu`` on the left, or ``h`` moved by
-    the fixed ``mu``) or ``G z >= h`` (obstacle rows): the row's ``item`` and, for a pair row, its
-    mixing ``gap`` and the index of its ``mu`` in ``(n_others, T+1)`` order (-1: an obstacle row)."""
+class _RowPattern:
+    """The rows of one shape, built once: pair rows ``n'P^m - gap mu <= s`` (``upper``) and obstacle rows
+    ``n'P^m >= o``, ordered by :attr:`CorridorData` block (sample rows, then per control point ``m`` the
+    inter-sample ones). For each row its ``item`` ((other agent or obstacle, step): pair items first)
+    and the index of its ``mu`` in ``(n_others, T+1)`` order (-1: an obstacle row); ``G``'s pattern
+    (``P^0 = p_k``, ``P^1 = p_k + dt/2 v_k``, ``P^2 = p_{k+1}``) with, per stored entry, the row and axis
+    of the normal it takes and its factor (1, or dt/2 on a velocity)."""
 
-    G: sp.csr_matrix
-    h: np.ndarray
-    upper: np.ndarray  # True: G z - gap mu <= h; False: G z >= h
-    gap: np.ndarray
-    mixing: np.ndarray
     item: np.ndarray
+    mixing: np.ndarray
+    upper: np.ndarray
+    G: sp.csr_matrix
+    entry_row: np.ndarray
+    entry_axis: np.ndarray
+    entry_factor: np.ndarray
+
+    @classmethod
+    def build(cls, shape: CorridorShape, layout: TrajectoryLayout) -> _RowPattern:
+        T, dt, n_b, n_o = shape.horizon, shape.dt, shape.n_others, shape.n_obstacles
+        s_idx = layout.state_index[0]
+        pair_item = np.arange(n_b * (T + 1)).reshape(n_b, T + 1)
+        obstacle_item = n_b * (T + 1) + np.arange(n_o * (T + 1)).reshape(n_o, T + 1)
+        steps = np.arange(T + 1)
+        # (position step, with velocity?) of each control point, for the sample rows and per m
+        points = [(steps, False)]
+        if shape.inter_sample:
+            k = np.arange(T)
+            points += [(k, False), (k, True), (k + 1, False)]
+        item, mixing, upper, entries = [], [], [], []  # entries: (row, column, axis, factor)
+        row = 0
+        for step, with_velocity in points:
+            K = len(step)
+            for items, is_pair in ((pair_item[:, :K], True), (obstacle_item[:, :K], False)):
+                n = items.shape[0]
+                rows = row + np.arange(n * K).reshape(n, K)
+                item.append(items.ravel())
+                mixing.append(items.ravel() if is_pair else np.full(n * K, -1))
+                upper.append(np.full(n * K, is_pair))
+                for axis in range(2):
+                    columns = np.broadcast_to(s_idx[step, axis], (n, K))
+                    entries.append((rows, columns, axis, 1.0))
+                    if with_velocity:
+                        columns = np.broadcast_to(s_idx[step, 2 + axis], (n, K))
+                        entries.append((rows, columns, axis, 0.5 * dt))
+                row += n * K
+        r = np.concatenate([e[0].ravel() for e in entries]).astype(int)
+        c = np.concatenate([e[1].ravel() for e in entries]).astype(int)
+        axis = np.concatenate([np.full(e[0].size, e[2]) for e in entries])
+        factor = np.concatenate([np.full(e[0].size, e[3]) for e in entries])
+        # the CSR matrix of the pattern, and which COO entry each stored value is (no duplicates)
+        G = sp.csr_matrix((np.arange(len(r), dtype=float), (r, c)), shape=(row, layout.size))
+        order = G.data.astype(int)
+        return cls(
+            np.concatenate(item), np.concatenate(mixing), np.concatenate(upper).astype(bool), G,
+            r[order], axis[order], factor[order],
+        )  # fmt: skip
+
+    def values(self, rows: CorridorData, inter_sample: bool) -> tuple[sp.csr_matrix, np.ndarray, np.ndarray]:
+        """``(G, h, gap)`` of ``rows`` in this pattern's order (``gap`` 0 on the obstacle rows)."""
+        normal, offset, gap = [rows.normal], [rows.offset], [rows.gap]
+        obstacle_gap = np.zeros_like(rows.obstacle_offset)
+        normal.append(rows.obstacle_normal)
+        offset.append(rows.obstacle_offset)
+        gap.append(obstacle_gap)
+        if inter_sample:
+            if rows.interval_normal is None:
+                raise ValueError("this corridor QP has inter-sample rows: the halfspaces need nominal states")
+            for m in range(3):
+                normal += [rows.interval_normal, rows.interval_obstacle_normal]
+                offset += [rows.interval_offset[..., m], rows.interval_obstacle_offset[..., m]]
+                gap += [rows.interval_gap[..., m], np.zeros_like(rows.interval_obstacle_offset[..., m])]
+        normals = np.concatenate([n.reshape(-1, 2) for n in normal])
+        G = self.G.copy()
+        G.data = normals[self.entry_row, self.entry_axis] * self.entry_factor
+        return G, np.concatenate([o.ravel() for o in offset]), np.concatenate([g.ravel() for g in gap])
 
 
 def _status_name(piqp_status: str) -> str:
@@ -89,87 +153,10 @@ class ScreenedCorridorQP:
             raise ValueError(f"screen_margin: expected a number >= 0, got {shape.screen_margin!r}")
         self.shape = shape
         self.layout = TrajectoryLayout(1, corridor.horizon)
+        self._pattern = _RowPattern.build(corridor, self.layout)
+        self._D = dynamics_matrix(self.layout, Dynamics(dt=corridor.dt))
         self._qp = PiqpQP(profile.piqp_settings(corridor.max_iter))
         self.rounds = 0  # check-and-add rounds over the life of this solver (profiling)
-
-    def _rows(self, rows: CorridorData, mixing: np.ndarray | None) -> _Rows:
-        """Every row of agent ``a`` in ``z``'s columns; ``mixing``: the fixed ``mu`` (None: variable)."""
-        corridor = self.shape.corridor
-        T, dt = corridor.horizon, corridor.dt
-        s_idx = self.layout.state_index[0]
-        n_b, n_o = corridor.n_others, corridor.n_obstacles
-        n_items_b = n_b * (T + 1)  # items [b][k] first, then [o][k]
-        parts = []  # (normals (R, 2), columns of p (R, 2), columns of v (R, 2) or None, h, upper, gap, mixing, item)
-        k = np.arange(T + 1)
-        bk = np.arange(n_items_b).reshape(n_b, T + 1)
-        ok = n_items_b + np.arange(n_o * (T + 1)).reshape(n_o, T + 1)
-        pos = s_idx[k, :2]
-        parts.append((rows.normal, np.broadcast_to(pos, (n_b, T + 1, 2)), None, rows.offset, True, rows.gap, bk, bk))
-        minus_one = np.full((n_o, T + 1), -1)
-        obstacle_pos = np.broadcast_to(pos, (n_o, T + 1, 2))
-        parts.append(
-            (
-                rows.obstacle_normal,
-                obstacle_pos,
-                None,
-                rows.obstacle_offset,
-                False,
-                np.zeros((n_o, T + 1)),
-                minus_one,
-                ok,
-            )
-        )
-        if corridor.inter_sample:
-            if rows.interval_normal is None:
-                raise ValueError("this corridor QP has inter-sample rows: the halfspaces need nominal states")
-            i = np.arange(T)
-            points = [(s_idx[i, :2], None), (s_idx[i, :2], s_idx[i, 2:]), (s_idx[i + 1, :2], None)]
-            for m, (p_cols, v_cols) in enumerate(points):
-                v = None if v_cols is None else np.broadcast_to(v_cols, (n_b, T, 2))
-                parts.append((
-                    rows.interval_normal, np.broadcast_to(p_cols, (n_b, T, 2)), v, rows.interval_offset[..., m],
-                    True, rows.interval_gap[..., m], bk[:, :T], bk[:, :T],
-                ))  # fmt: skip
-                v = None if v_cols is None else np.broadcast_to(v_cols, (n_o, T, 2))
-                parts.append((
-                    rows.interval_obstacle_normal, np.broadcast_to(p_cols, (n_o, T, 2)), v,
-                    rows.interval_obstacle_offset[..., m], False, np.zeros((n_o, T)), minus_one[:, :T], ok[:, :T],
-                ))  # fmt: skip
-        normals, cols, values, h, upper, gap, mix, item = [], [], [], [], [], [], [], []
-        for normal, p_cols, v_cols, offset, is_upper, gaps, mixing_index, items in parts:
-            count = normal.shape[0] * normal.shape[1]
-            if count == 0:
-                continue
-            normal = normal.reshape(count, 2)
-            c = [p_cols.reshape(count, 2)]
-            val = [normal]
-            if v_cols is not None:
-                c.append(v_cols.reshape(count, 2))
-                val.append(0.5 * dt * normal)
-            cols.append(np.concatenate(c, axis=1))
-            values.append(np.concatenate(val, axis=1))
-            normals.append(count)
-            h.append(np.ravel(offset))
-            upper.append(np.full(count, is_upper))
-            gap.append(np.ravel(gaps))
-            mix.append(np.ravel(mixing_index))
-            item.append(np.ravel(items))
-        if not normals:
-            empty = np.zeros(0)
-            G = sp.csr_matrix((0, self.layout.size))
-            return _Rows(G, empty, empty.astype(bool), empty, empty.astype(int), empty.astype(int))
-        counts = np.array(normals)
-        width = [c.shape[1] for c in cols]
-        starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-        r = np.concatenate([np.repeat(np.arange(n), w) + s for n, w, s in zip(counts, width, starts, strict=True)])
-        G = sp.csr_matrix(
-            (np.concatenate([v.ravel() for v in values]), (r, np.concatenate([c.ravel() for c in cols]))),
-            shape=(int(counts.sum()), self.layout.size),
-        )
-        h, gap, mix = np.concatenate(h), np.concatenate(gap), np.concatenate(mix)
-        if mixing is not None:  # mu fixed: n'P <= s - r_c + gap mu
-            h = h + gap * _at(np.ravel(mixing), mix)
-        return _Rows(G, h, np.concatenate(upper), gap, mix, np.concatenate(item))
 
     def solve(
         self,
@@ -193,35 +180,36 @@ class ScreenedCorridorQP:
         lbz, ubz = trajectory_bounds(layout, [agent], dynamics)
         nominal_cost = trajectory_cost(guess_states, guess_controls, agent.goal, *weights)
         P, q = cost_matrices(layout, [agent], [weights], 1.0 / max(nominal_cost, 1.0))
-        D = dynamics_matrix(layout, dynamics)
-        table = self._rows(rows, mixing_low if fixed else None)
+        pattern = self._pattern
+        G, h, gap = pattern.values(rows, corridor.inter_sample)
         low = np.ravel(mixing_low)
-        # each row's slack at mu = mu_lo (variable mu) or the fixed mu, >= 0 where it holds
-        mu_term = np.zeros(len(table.h)) if fixed else table.gap * _at(low, table.mixing)
-        sign = np.where(table.upper, 1.0, -1.0)
+        # each row's slack at mu = mu_lo (variable mu) or the fixed mu (then moved into h), >= 0 where it holds
+        mu_term = gap * _at(low, pattern.mixing)
+        if fixed:
+            h, mu_term = h + mu_term, np.zeros_like(h)
+        sign = np.where(pattern.upper, 1.0, -1.0)
 
         def slack(z: np.ndarray) -> np.ndarray:
-            return sign * (table.h + mu_term - table.G @ z)
+            return sign * (h + mu_term - G @ z)
 
         z_guess = np.clip(layout.pack(guess_states[None], guess_controls[None]), lbz, ubz)
         n_items = (corridor.n_others + corridor.n_obstacles) * (T + 1)
         active = np.zeros(n_items, dtype=bool)
-        np.logical_or.at(active, table.item, slack(z_guess) <= self.shape.screen_margin)
+        np.logical_or.at(active, pattern.item, slack(z_guess) <= self.shape.screen_margin)
         n_mu = max(low.size, 1)
         solves = iterations = 0
         self._qp.reset()  # a solve never depends on the solves before it
         while True:
             z, mu, solution = self._solve_active(
-                table, active, P, q, D, lbz, ubz, mixing_low, mixing_high, tie_break / n_mu
+                G, h, gap, active, P, q, lbz, ubz, mixing_low, mixing_high, tie_break / n_mu
             )
             solves, iterations = solves + 1, iterations + solution.iterations
             if not solution.solved:
                 break
-            left_out = ~active[table.item]
-            violated = left_out & (slack(z) < -CORRIDOR_ADD_TOL)
+            violated = ~active[pattern.item] & (slack(z) < -CORRIDOR_ADD_TOL)
             if not violated.any():
                 break
-            active[table.item[violated]] = True
+            active[pattern.item[violated]] = True
         self.rounds += solves
         states, controls = layout.split(z)
         mixing = mixing_low.copy() if fixed else mu
@@ -230,22 +218,20 @@ class ScreenedCorridorQP:
         record = SolveRecord(stage, solution.solved, status, iterations, time.perf_counter() - started)
         return AgentPlan(states[0], controls[0], mixing, cost, record)
 
-    def _solve_active(self, table: _Rows, active, P, q, D, lbz, ubz, mixing_low, mixing_high, tie_break):
-        """The QP over the rows of the ``active`` items (and, with variable ``mu``, their ``mu``)."""
-        fixed = self.shape.corridor.fixed_mixing
-        selected = np.flatnonzero(active[table.item])
-        G = table.G[selected]
-        h, upper = table.h[selected], table.upper[selected]
+    def _solve_active(self, G, h, gap, active, P, q, lbz, ubz, mixing_low, mixing_high, tie_break):
+        """The QP over the rows ``G z (- gap mu) <= h`` / ``G z >= h`` of the ``active`` items (and, with
+        variable ``mu``, their ``mu``)."""
+        pattern, fixed, D = self._pattern, self.shape.corridor.fixed_mixing, self._D
+        selected = np.flatnonzero(active[pattern.item])
+        G, h, upper = G[selected], h[selected], pattern.upper[selected]
         nz = self.layout.size
         mu_items = np.zeros(0, dtype=int)
         if not fixed:
-            mu_rows = table.mixing[selected]
+            mu_rows = pattern.mixing[selected]
             mu_items = np.unique(mu_rows[mu_rows >= 0])
-            column = np.searchsorted(mu_items, np.maximum(mu_rows, 0))
             pair = np.flatnonzero(mu_rows >= 0)
-            mu_part = sp.csr_matrix(
-                (-table.gap[selected][pair], (pair, column[pair])), shape=(len(selected), len(mu_items))
-            )
+            column = np.searchsorted(mu_items, mu_rows[pair])
+            mu_part = sp.csr_matrix((-gap[selected][pair], (pair, column)), shape=(len(selected), len(mu_items)))
             G = sp.hstack([G, mu_part], format="csr")
             P = sp.block_diag([P, sp.csc_matrix((len(mu_items), len(mu_items)))], format="csc")
             q = np.concatenate([q, np.full(len(mu_items), tie_break)])
