@@ -72,23 +72,25 @@ def claim_mixing(
     records = []
     for a in range(n):
         others = [b for b in range(n) if b != a]
+        rows, low_a, high_a = CorridorData.for_agent(halfspaces, a), low[a, others], high[a, others]
         plan = with_fallbacks(
             CORRIDOR_QP_CHAIN[options.qp_backend],
-            lambda profile, a=a, others=others: corridor_solver(problem, cache, profile, options, False).solve(
+            lambda profile, a=a, rows=rows, low_a=low_a, high_a=high_a: corridor_solver(
+                problem, cache, profile, options, False
+            ).solve(
                 "stage2",
                 problem.agents[a],
                 problem.dynamics,
                 weights[a],
-                CorridorData.for_agent(halfspaces, a),
-                low[a, others],
-                high[a, others],
+                rows,
+                low_a,
+                high_a,
                 nominal.states[a],
                 nominal.controls[a],
                 tie_break=options.tie_break,
             ),
         )
-        rows = CorridorData.for_agent(halfspaces, a)
-        claimed[a, others] = least_mixing(rows, plan.states, problem.dynamics.dt, low[a, others], high[a, others])
+        claimed[a, others] = least_mixing(rows, plan.states, problem.dynamics.dt, low_a, high_a)
         records.append(plan.record)
     return claimed, records
 
@@ -114,6 +116,7 @@ def fixed_split_plan(
 ) -> AgentPlan:
     """``agent``'s corridor QP with its shares ``mu_a. = split (N-1, T+1)`` fixed, from ``guess``
     (the retries of :func:`with_fallbacks` included)."""
+    rows = CorridorData.for_agent(halfspaces, agent)
     return with_fallbacks(
         CORRIDOR_QP_CHAIN[options.qp_backend],
         lambda profile: corridor_solver(problem, cache, profile, options, True).solve(
@@ -121,7 +124,7 @@ def fixed_split_plan(
             problem.agents[agent],
             problem.dynamics,
             weights[agent],
-            CorridorData.for_agent(halfspaces, agent),
+            rows,
             split,
             split,
             guess.states[agent],
