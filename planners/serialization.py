@@ -11,7 +11,7 @@ import difflib
 import hashlib
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
@@ -59,12 +59,7 @@ def problem_to_dict(problem: Problem) -> dict[str, Any]:
     only when it has some)."""
     data = {
         "name": problem.name,
-        "dt": problem.dynamics.dt,
-        "radius": problem.radius,
-        "v_max": problem.dynamics.v_max,
-        "u_max": problem.dynamics.u_max,
-        "separation_margin": problem.separation_margin,
-        "obstacles": [{"center": o.center.tolist(), "radius": o.radius} for o in problem.obstacles],
+        **airspace_to_dict(problem.dynamics, problem.radius, problem.separation_margin, problem.obstacles),
         "agents": [
             {
                 "x0": a.x0.tolist(),
@@ -83,6 +78,39 @@ def problem_to_dict(problem: Problem) -> dict[str, Any]:
     if problem.moving_obstacles:
         data["moving_obstacles"] = [{"states": m.states.tolist(), "label": m.label} for m in problem.moving_obstacles]
     return data
+
+
+def airspace_to_dict(dynamics: Dynamics, radius: float, separation_margin: float, obstacles) -> dict[str, Any]:
+    """The airspace keys a scenario and a stream file share: ``dt``, ``radius``, ``v_max``, ``u_max``,
+    ``separation_margin`` and the static ``obstacles``."""
+    return {
+        "dt": dynamics.dt,
+        "radius": radius,
+        "v_max": dynamics.v_max,
+        "u_max": dynamics.u_max,
+        "separation_margin": separation_margin,
+        "obstacles": [{"center": o.center.tolist(), "radius": o.radius} for o in obstacles],
+    }
+
+
+def airspace_from_dict(data: Mapping[str, Any], check_keys: Callable[..., None]) -> dict[str, Any]:
+    """The fields ``dynamics``, ``radius``, ``obstacles`` and ``separation_margin`` of a scenario or
+    stream mapping (the defaults of :func:`airspace_to_dict`'s keys where absent); an obstacle's
+    unknown key goes to ``check_keys``, and an error names the obstacle (``obstacles[1].radius``)."""
+    obstacles = []
+    for j, obs in enumerate(_sequence(data.get("obstacles", []), "obstacles")):
+        check_keys(obs, OBSTACLE_KEYS, f"obstacles[{j}].")
+        try:
+            center, radius = _field(obs, "center", f"obstacles[{j}]."), _field(obs, "radius", f"obstacles[{j}].")
+            obstacles.append(Obstacle(center=center, radius=radius))
+        except ValidationError as exc:
+            raise ValidationError(f"obstacles[{j}].{exc.field.split('.')[-1]}", exc.reason) from None
+    return {
+        "dynamics": Dynamics(dt=data.get("dt", 0.1), v_max=data.get("v_max", 10.5), u_max=data.get("u_max", 22.5)),
+        "radius": data.get("radius", 0.3),
+        "obstacles": tuple(obstacles),
+        "separation_margin": data.get("separation_margin", 1e-3),
+    }
 
 
 def _reference_to_dict(reference) -> dict[str, Any]:
@@ -160,17 +188,6 @@ def problem_from_dict(data: Mapping[str, Any], allow_unknown_keys: bool = False)
             if exc.field.startswith("agents["):
                 raise
             raise ValidationError(f"agents[{i}].{exc.field}", exc.reason) from None
-    obstacles = []
-    for j, obs in enumerate(_sequence(data.get("obstacles", []), "obstacles")):
-        check_keys(obs, OBSTACLE_KEYS, f"obstacles[{j}].")
-        try:
-            obstacles.append(
-                Obstacle(
-                    center=_field(obs, "center", f"obstacles[{j}]."), radius=_field(obs, "radius", f"obstacles[{j}].")
-                )
-            )
-        except ValidationError as exc:
-            raise ValidationError(f"obstacles[{j}].{exc.field.split('.')[-1]}", exc.reason) from None
     moving = []
     for j, spec in enumerate(_sequence(data.get("moving_obstacles", []), "moving_obstacles")):
         check_keys(spec, MOVING_OBSTACLE_KEYS, f"moving_obstacles[{j}].")
@@ -181,10 +198,7 @@ def problem_from_dict(data: Mapping[str, Any], allow_unknown_keys: bool = False)
             raise ValidationError(f"{where}{exc.field.split('.')[-1]}", exc.reason) from None
     return Problem(
         agents=tuple(agents),
-        dynamics=Dynamics(dt=data.get("dt", 0.1), v_max=data.get("v_max", 10.5), u_max=data.get("u_max", 22.5)),
-        radius=data.get("radius", 0.3),
-        obstacles=tuple(obstacles),
-        separation_margin=data.get("separation_margin", 1e-3),
+        **airspace_from_dict(data, check_keys),
         name=str(data.get("name", "custom")),
         horizon_steps=data.get("horizon_steps"),
         moving_obstacles=tuple(moving),

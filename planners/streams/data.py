@@ -29,13 +29,15 @@ import numpy as np
 from planners.errors import ValidationError, finite_number
 from planners.problem import AgentSpec, Dynamics, Obstacle, Problem
 from planners.serialization import (
-    OBSTACLE_KEYS,
     REFERENCE_KEYS,
     _check_keys,
     _field,
     _matrix,
+    _reference_from_dict,
     _reference_to_dict,
     _sequence,
+    airspace_from_dict,
+    airspace_to_dict,
 )
 
 #: s: the latest arrival or landing time (a year: far beyond any stream, far inside double precision)
@@ -144,12 +146,7 @@ def stream_to_dict(stream: Stream) -> dict[str, Any]:
     """Everything needed to rebuild ``stream``, as JSON-ready lists and numbers."""
     return {
         "name": stream.name,
-        "dt": stream.dynamics.dt,
-        "radius": stream.radius,
-        "v_max": stream.dynamics.v_max,
-        "u_max": stream.dynamics.u_max,
-        "separation_margin": stream.separation_margin,
-        "obstacles": [{"center": o.center.tolist(), "radius": o.radius} for o in stream.obstacles],
+        **airspace_to_dict(stream.dynamics, stream.radius, stream.separation_margin, stream.obstacles),
         "arrivals": [
             {
                 "time": a.time,
@@ -164,16 +161,6 @@ def stream_to_dict(stream: Stream) -> dict[str, Any]:
             for a in stream.arrivals
         ],
     }
-
-
-def _reference(value, where: str):
-    if value is None:
-        return None
-    if not isinstance(value, Mapping):
-        raise ValidationError(f"{where}reference", "expected a mapping with Q, Qf and R")
-    Q = _matrix(_field(value, "Q", f"{where}reference."), f"{where}reference.Q")
-    Qf = _matrix(value.get("Qf", value.get("Q")), f"{where}reference.Qf")
-    return Q, Qf, _matrix(_field(value, "R", f"{where}reference."), f"{where}reference.R")
 
 
 def stream_from_dict(data: Mapping[str, Any], allow_unknown_keys: bool = False) -> Stream:
@@ -200,26 +187,15 @@ def stream_from_dict(data: Mapping[str, Any], allow_unknown_keys: bool = False) 
                     Q=_matrix(_field(spec, "Q", where), "Q"),
                     Qf=_matrix(spec.get("Qf", spec.get("Q")), "Qf"),
                     R=_matrix(_field(spec, "R", where), "R"),
-                    reference=_reference(spec.get("reference"), where),
+                    reference=_reference_from_dict(spec.get("reference"), where),
                 )
             )
         except ValidationError as exc:
             if exc.field.startswith("arrivals["):
                 raise
             raise ValidationError(f"{where}{exc.field}", exc.reason) from None
-    obstacles = []
-    for j, obs in enumerate(_sequence(data.get("obstacles", []), "obstacles")):
-        check_keys(obs, OBSTACLE_KEYS, f"obstacles[{j}].")
-        try:
-            center, radius = _field(obs, "center", f"obstacles[{j}]."), _field(obs, "radius", f"obstacles[{j}].")
-            obstacles.append(Obstacle(center=center, radius=radius))
-        except ValidationError as exc:
-            raise ValidationError(f"obstacles[{j}].{exc.field.split('.')[-1]}", exc.reason) from None
     return Stream(
         arrivals=tuple(arrivals),
-        dynamics=Dynamics(dt=data.get("dt", 0.1), v_max=data.get("v_max", 10.5), u_max=data.get("u_max", 22.5)),
-        radius=data.get("radius", 0.3),
-        obstacles=tuple(obstacles),
-        separation_margin=data.get("separation_margin", 1e-3),
+        **airspace_from_dict(data, check_keys),
         name=str(data.get("name", "stream")),
     )
