@@ -81,6 +81,15 @@ class SafetyReport:
     min_moving_separation_certified: float = float("inf")
 
 
+def flight_limits(states: np.ndarray, controls: np.ndarray, dynamics: Dynamics) -> tuple[float, float, float]:
+    """``(largest speed component, largest control, dynamics residual)`` of trajectories ``states
+    (..., T+1, 4)`` and ``controls (..., T, 2)``, the residual ``max |x_{k+1} - A x_k - B u_k|``."""
+    speed = float(np.abs(states[..., 2:]).max())
+    control = float(np.abs(controls).max(initial=0.0))
+    predicted = states[..., :-1, :] @ dynamics.A.T + controls @ dynamics.B.T
+    return speed, control, float(np.abs(states[..., 1:, :] - predicted).max(initial=0.0))
+
+
 def limit_violations(speed: float, control: float, residual: float, dynamics: Dynamics, tol: float) -> list[str]:
     """The flight-limit violations of a plan: largest speed component over ``v_max``, largest control
     over ``u_max``, dynamics residual over ``tol`` (written so that a NaN is a violation)."""
@@ -175,10 +184,7 @@ def check_safety(
     clearance = obstacle_clearance(problem, positions)
     sep_c, clear_c, sep_lb, clear_lb = continuous_margins(problem, states)
     moving, moving_c, moving_lb = moving_margins(problem, states)
-    max_speed = float(np.abs(states[..., 2:]).max())
-    max_control = float(np.abs(controls).max()) if controls.size else 0.0
-    predicted = states[:, :-1] @ dyn.A.T + controls @ dyn.B.T
-    residual = float(np.abs(states[:, 1:] - predicted).max()) if controls.size else 0.0
+    max_speed, max_control, residual = flight_limits(states, controls, dyn)
     boundary = 0.0
     for i, agent in enumerate(problem.agents):
         boundary = max(boundary, float(np.abs(states[i, 0] - agent.x0).max()))

@@ -21,7 +21,7 @@ import numpy as np
 
 from planners.geometry.bezier import bezier_control_points, bezier_min_norm, hull_distance
 from planners.problem import Dynamics, Obstacle
-from planners.safety import SAFETY_TOLERANCE, limit_violations
+from planners.safety import SAFETY_TOLERANCE, flight_limits, limit_violations
 
 
 @dataclass(frozen=True)
@@ -76,10 +76,8 @@ def certify_flights(
         if not (np.all(np.isfinite(f.states)) and np.all(np.isfinite(f.controls))):
             violations.append(f"aircraft {f.aircraft}: trajectory contains NaN")
             continue
-        speed = max(speed, float(np.abs(f.states[:, 2:]).max()))
-        control = max(control, float(np.abs(f.controls).max(initial=0.0)))
-        predicted = f.states[:-1] @ dynamics.A.T + f.controls @ dynamics.B.T
-        residual = max(residual, float(np.abs(f.states[1:] - predicted).max(initial=0.0)))
+        limits = flight_limits(f.states, f.controls, dynamics)
+        speed, control, residual = (max(a, b) for a, b in zip((speed, control, residual), limits, strict=True))
         for o in obstacles:
             clear = min(clear, float((np.linalg.norm(f.states[:, :2] - o.center, axis=-1) - o.radius).min()))
             points = bezier_control_points(f.states, dt) - o.center
