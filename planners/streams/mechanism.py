@@ -24,7 +24,7 @@ the stream's status is the round's. The whole stream is then certified pair by p
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
@@ -86,13 +86,9 @@ def run_round(
     """The round of ``plan`` with the reports ``reports (N_stream, 2)`` of its aircraft."""
     if plan.problem is None:
         return RoundOutcome(plan, None, ())
-    outcome = run(plan.problem, reports[list(plan.aircraft)], variant, cache=cache, **_fields(options))
+    outcome = run(plan.problem, reports[list(plan.aircraft)], variant, cache=cache, **asdict(options))
     flights = commit(plan, outcome) if outcome.status in COMMITTED_STATUSES else ()
     return RoundOutcome(plan, outcome, flights)
-
-
-def _fields(options: MechanismOptions) -> dict:
-    return {name: getattr(options, name) for name in options.__dataclass_fields__}
 
 
 @dataclass(frozen=True, eq=False)
