@@ -74,7 +74,7 @@ def externality(truth: Mapping[str, Any], lie: Mapping[str, Any], aircraft: int)
 
 def batch_problem(stream: Stream) -> tuple[planners.Problem | None, str]:
     """The stream's aircraft as one batch problem (each with its flight time), or None and why not."""
-    specs = [a.spec(a.flight_steps(stream.dynamics.dt)) for a in stream.arrivals]
+    specs = [stream.agent(i) for i in range(stream.n_aircraft)]
     try:
         return stream.airspace(specs, name=f"{stream.name}-batch"), ""
     except planners.ValidationError as exc:

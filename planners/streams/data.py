@@ -117,7 +117,7 @@ class Stream:
                     f"arrivals must be in time order: {arrival.time:g} s < {self.arrivals[i - 1].time:g} s before it",
                 )
             try:  # the scenario checks of one agent: radius, margin, walls, the speed to land in time
-                self.airspace((arrival.spec(arrival.flight_steps(self.dynamics.dt)),))
+                self.airspace((self.agent(i),))
             except ValidationError as exc:
                 name = exc.field.split(".", 1)[1] if exc.field.startswith("agents[") else exc.field
                 name = "landing_time" if name == "landing_step" else name
@@ -127,6 +127,11 @@ class Stream:
     @property
     def n_aircraft(self) -> int:
         return len(self.arrivals)
+
+    def agent(self, aircraft: int) -> AgentSpec:
+        """Aircraft ``aircraft`` as an agent of a round that starts at its arrival: landing step its flight's."""
+        arrival = self.arrivals[aircraft]
+        return arrival.spec(arrival.flight_steps(self.dynamics.dt))
 
     def airspace(self, agents, moving_obstacles=(), horizon_steps: int | None = None, name: str = "") -> Problem:
         """A :class:`planners.Problem` of ``agents`` in this stream's airspace."""

@@ -230,7 +230,7 @@ def next_round(stream: Stream, rule: RoundRule, state: StreamState) -> RoundPlan
             keep.append(replace(wait, holds=wait.holds + 1))
     problem = None
     if taken:
-        specs = [stream.arrivals[i].spec(stream.arrivals[i].flight_steps(stream.dynamics.dt)) for i in taken]
+        specs = [stream.agent(i) for i in taken]
         problem = stream.airspace(specs, moving, horizon, name=f"{stream.name}-round-{state.rounds}")
     new_state = replace(state, waiting=tuple(keep), next_arrival=arrival, rejected=state.rejected + tuple(rejected))
     return RoundPlan(
@@ -240,8 +240,7 @@ def next_round(stream: Stream, rule: RoundRule, state: StreamState) -> RoundPlan
 
 def _blocked(stream: Stream, rule: RoundRule, aircraft: int, taken, moving, step: int, horizon: int) -> str:
     """Why ``aircraft`` cannot start in this round (module docstring, *Holds*), or ""."""
-    arrival = stream.arrivals[aircraft]
-    spec = arrival.spec(arrival.flight_steps(stream.dynamics.dt))
+    arrival, spec = stream.arrivals[aircraft], stream.agent(aircraft)
     clearance = rule.hold_clearance
     if clearance is None:
         clearance = 2 * (2 * stream.radius + stream.separation_margin)  # twice Stage 1's 2r + delta
@@ -255,7 +254,7 @@ def _blocked(stream: Stream, rule: RoundRule, aircraft: int, taken, moving, step
     except ValidationError as exc:
         return exc.reason
     try:
-        others = [stream.arrivals[i].spec(stream.arrivals[i].flight_steps(stream.dynamics.dt)) for i in taken]
+        others = [stream.agent(i) for i in taken]
         stream.airspace([*others, spec], horizon_steps=horizon)
     except ValidationError as exc:  # agents[j].x0 or .goal, j < len(taken): an aircraft taken before
         index = exc.field[len("agents[") :].split("]")[0]
