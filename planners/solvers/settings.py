@@ -16,10 +16,13 @@ Why each value (measured; the numbers are in docs/performance.md):
 - 20 Ruiz preconditioner iterations instead of PIQP's 10 in the corridor and joint QPs: with a x100
   report a joint QP otherwise took 10x longer (0.8 s instead of 0.09 s on paper-nominal); 30 and 50
   end the same.
-- The corridor and joint QPs to PIQP's absolute tolerance 1e-10 (relative 1e-11) instead of 1e-8
-  (1e-9): at 1e-8 the cost, scaled to one, is flat enough that two formulations of the same
+- The corridor and joint QPs to PIQP's absolute tolerance 1e-10 instead of 1e-8 (relative 1e-9
+  as before): at 1e-8 the cost, scaled to one, is flat enough that two formulations of the same
   corridor QP (the symbolic one and the screened one) ended 2 mm apart and their social
-  valuations 1.5e-7 apart on paper-nominal; at 1e-10, 1e-5 m and 7e-11, for 3-4 more iterations.
+  valuations 1.5e-7 apart on paper-nominal; at 1e-10, 6e-5 m and 9e-10, for 3-4 more iterations.
+  A relative tolerance of 1e-11 as well (7e-11 apart there) stalled PIQP to its iteration limit on
+  final and execution QPs beside a x100 report (paper-scaling N = 5: three under P6, two of them
+  solved only by IPOPT); at 1e-9 none stalls on paper-scaling N = 4-5 under P4 and P6.
 - The corridor QP's retries: a Stage-2 QP beside a x100 report that stalled to the limit at the
   default floor solved in 33 ms at the floor 1e-8 (paper-scaling N = 5); four stalled QPs of the
   paper-scaling bench (N = 5, 10, 15) all solve with the equality rows condensed in PIQP's KKT
@@ -78,7 +81,7 @@ CORRIDOR_ADD_TOL = 1e-8
 #: iteration limit of a corridor or joint QP (``MechanismOptions.qp_max_iter``'s default)
 QP_MAX_ITER = 1000
 #: PIQP's settings in a corridor or joint QP (``max_iter`` is set per solver)
-PIQP_QP_SETTINGS: dict[str, Any] = {"verbose": False, "eps_abs": 1e-10, "eps_rel": 1e-11, "preconditioner_iter": 20}
+PIQP_QP_SETTINGS: dict[str, Any] = {"verbose": False, "eps_abs": 1e-10, "eps_rel": 1e-9, "preconditioner_iter": 20}
 #: iteration limits of the SCP's QPs, and of its extrapolated trial QPs (a trial that PIQP cannot
 #: solve quickly is dropped)
 SCP_QP_MAX_ITER = 500
