@@ -51,7 +51,8 @@ def test_screened_rows_give_the_full_qp(queue, fixed, margin):
     margin 0) the QP ends where the QP with every row does."""
     (full, screened), solver, rows, low, high, dt = solve_both(queue, 1, fixed, margin)
     assert full.record.success and screened.record.success, (full.record, screened.record)
-    assert screened.cost == pytest.approx(full.cost, rel=1e-9)
+    # PIQP's relative tolerance is 1e-9 (1.1e-9 apart measured at margin 0); without the rows it adds: 3e-3 lower
+    assert screened.cost == pytest.approx(full.cost, rel=1e-8)
     assert np.abs(screened.states - full.states).max() < 1e-3  # m: a flat optimum, set to PIQP's tolerance
     claimed = [least_mixing(rows, plan.states, dt, low, high) for plan in (full, screened)]
     assert np.abs(claimed[0] - claimed[1]).max() < 1e-3
