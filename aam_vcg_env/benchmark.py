@@ -24,7 +24,8 @@ misreports x100 as in the paper's nominal case, and for each variant asked for:
   (the allocation's and the leave-one-out ones); ``fallbacks``: IPOPT fallbacks (of the SCP Stage
   1 and of every corridor and joint QP) plus elastic QPs over all timed runs (``ipopt_fallbacks``
   and ``elastic_qps`` separately); ``qp_retries``: corridor QPs that PIQP solved only on a retry
-  (the higher regularization floor or the condensed KKT; ``planners.solvers.settings.CORRIDOR_QP_CHAIN``);
+  (``planners.solvers.settings.CORRIDOR_QP_CHAIN``: the tight tolerance at the higher regularization
+  floor, the usual tolerance, the higher floor or the condensed KKT);
   ``peak_rss_mb``: the peak resident memory of the process (and of its worker processes) after
   the timed runs, before the baseline;
 - ``baseline_stage1_s``: the Opti baseline of the same Stage 1 (``planners.baselines.opti_stage1``), and

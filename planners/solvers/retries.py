@@ -13,10 +13,11 @@ def with_fallbacks(chain: Sequence[str], solve: Callable[[str], Solved]) -> Solv
     """``solve(chain[0])``; while the QP fails, once more with each later profile of ``chain``.
 
     The corridor and joint QPs are convex and, with the bounded mixing, feasible by construction,
-    so a PIQP failure (e.g. its iteration limit) is numerical: the chain retries with PIQP at a
-    higher regularization floor, with the equality rows condensed in its KKT matrix, then with IPOPT
-    (slower but robust). A retried record reads ``ipopt after piqp (<piqp status>): <ipopt status>``
-    (each earlier attempt named with its status, the latest first), its seconds the sum.
+    so a PIQP failure (e.g. its iteration limit) is numerical: the chain goes from PIQP at a tight
+    relative tolerance to its usual one, at a higher regularization floor, with the equality rows
+    condensed in its KKT matrix, then to IPOPT (slower but robust). A retried record reads
+    ``ipopt after piqp (<piqp status>): <ipopt status>`` (each earlier attempt named with its status,
+    the latest first), its seconds the sum.
     """
     first, *retries = chain
     result, tried, seconds, current = solve(first), [], 0.0, first

@@ -23,6 +23,13 @@ Why each value (measured; the numbers are in docs/performance.md):
   A relative tolerance of 1e-11 as well (7e-11 apart there) stalled PIQP to its iteration limit on
   final and execution QPs beside a x100 report (paper-scaling N = 5: three under P6, two of them
   solved only by IPOPT); at 1e-9 none stalls on paper-scaling N = 4-5 under P4 and P6.
+- A corridor or joint QP's first attempts at PIQP's relative tolerance 1e-11: at 1e-9 alone a P6
+  pivot (a joint QP whose optimum is ~60 |V|, the misreporter's x100 cost in it) ended 3.3e-7 of
+  |V| apart between two CPUs, and V 3.5e-8 apart once the joint QPs alone were tight (a final
+  re-solve then stopped elsewhere); with every QP tight first, V agrees to 1.9e-10 and transfers to
+  5.5e-9. Where PIQP stalls at 1e-11 (a QP beside a x100 report), the corridor attempts stop at
+  200 iterations and the chain goes on at 1e-9; a joint QP needs up to ~1,000 iterations there
+  (Monte Carlo draw 3), so its tight attempt keeps the QP's limit.
 - The corridor QP's retries: a Stage-2 QP beside a x100 report that stalled to the limit at the
   default floor solved in 33 ms at the floor 1e-8 (paper-scaling N = 5); four stalled QPs of the
   paper-scaling bench (N = 5, 10, 15) all solve with the equality rows condensed in PIQP's KKT
@@ -82,6 +89,11 @@ CORRIDOR_ADD_TOL = 1e-8
 QP_MAX_ITER = 1000
 #: PIQP's settings in a corridor or joint QP (``max_iter`` is set per solver)
 PIQP_QP_SETTINGS: dict[str, Any] = {"verbose": False, "eps_abs": 1e-10, "eps_rel": 1e-9, "preconditioner_iter": 20}
+#: the relative tolerance of a corridor or joint QP's first attempt: the same QP on two CPUs then ends
+#: within 1e-8 of V (at 1e-9, 3.5e-8); where PIQP cannot reach it within :data:`TIGHT_QP_MAX_ITER`
+#: iterations (it stalls on some QPs beside a x100 report) the chain goes on at 1e-9
+TIGHT_QP_EPS_REL = 1e-11
+TIGHT_QP_MAX_ITER = 200
 #: iteration limits of the SCP's QPs, and of its extrapolated trial QPs (a trial that PIQP cannot
 #: solve quickly is dropped)
 SCP_QP_MAX_ITER = 500
@@ -209,18 +221,21 @@ QpBackend = Literal["piqp", "ipopt"]
 
 @dataclass(frozen=True)
 class QpProfile:
-    """How one attempt at a corridor or joint QP is solved: the CasADi backend and the PIQP settings
-    it changes over :data:`PIQP_QP_SETTINGS` (``name`` is what solver records call the attempt)."""
+    """How one attempt at a corridor or joint QP is solved: the CasADi backend, the PIQP settings
+    it changes over :data:`PIQP_QP_SETTINGS` and an iteration cap of its own below the QP's limit
+    (``name`` is what solver records call the attempt)."""
 
     name: str
     backend: QpBackend
     piqp: tuple[tuple[str, Any], ...] = ()
+    iteration_cap: int | None = None
 
     def piqp_settings(self, max_iter: int) -> dict[str, Any]:
         """PIQP's settings of this profile with the limit ``max_iter`` (``kkt_solver`` by name)."""
         if self.backend != "piqp":
             raise ValueError(f"profile {self.name!r} is not a PIQP profile")
-        return {**PIQP_QP_SETTINGS, "max_iter": max_iter, **dict(self.piqp)}
+        limit = max_iter if self.iteration_cap is None else min(max_iter, self.iteration_cap)
+        return {**PIQP_QP_SETTINGS, "max_iter": limit, **dict(self.piqp)}
 
     def casadi_options(self, max_iter: int) -> dict[str, Any]:
         """The options of ``casadi.qpsol`` (PIQP) or ``casadi.nlpsol`` (IPOPT) with the limit ``max_iter``."""
@@ -234,15 +249,28 @@ PIQP = QpProfile("piqp", "piqp")
 PIQP_FLOOR = QpProfile("piqp_floor", "piqp", (("reg_lower_limit", PIQP_REGULARIZATION_FLOOR),))
 #: PIQP with the equality rows condensed into its KKT matrix
 PIQP_CONDENSED = QpProfile("piqp_condensed", "piqp", (("kkt_solver", "sparse_ldlt_eq_cond"),))
+#: PIQP at the relative tolerance :data:`TIGHT_QP_EPS_REL`, at most :data:`TIGHT_QP_MAX_ITER` iterations
+#: (a corridor QP's first attempt), and the same at the regularization floor (its second)
+PIQP_TIGHT = QpProfile("piqp_tight", "piqp", (("eps_rel", TIGHT_QP_EPS_REL),), TIGHT_QP_MAX_ITER)
+_TIGHT_FLOOR = (("eps_rel", TIGHT_QP_EPS_REL), ("reg_lower_limit", PIQP_REGULARIZATION_FLOOR))
+PIQP_TIGHT_FLOOR = QpProfile("piqp_tight_floor", "piqp", _TIGHT_FLOOR, TIGHT_QP_MAX_ITER)
+#: the tight PIQP at the floor up to the QP's own limit (the joint QP's first attempt: one that needs
+#: more than :data:`TIGHT_QP_MAX_ITER` iterations is common there, a stall rare)
+PIQP_TIGHT_JOINT = QpProfile("piqp_tight_joint", "piqp", _TIGHT_FLOOR)
 IPOPT = QpProfile("ipopt", "ipopt")
-QP_PROFILES: dict[str, QpProfile] = {p.name: p for p in (PIQP, PIQP_FLOOR, PIQP_CONDENSED, IPOPT)}
+QP_PROFILES: dict[str, QpProfile] = {
+    p.name: p for p in (PIQP_TIGHT, PIQP_TIGHT_FLOOR, PIQP_TIGHT_JOINT, PIQP, PIQP_FLOOR, PIQP_CONDENSED, IPOPT)
+}
 #: the attempts at a corridor QP for each ``qp_backend``: the first, then the retries while it fails
 CORRIDOR_QP_CHAIN: dict[str, tuple[str, ...]] = {
-    "piqp": (PIQP.name, PIQP_FLOOR.name, PIQP_CONDENSED.name, IPOPT.name),
+    "piqp": (PIQP_TIGHT.name, PIQP_TIGHT_FLOOR.name, PIQP.name, PIQP_FLOOR.name, PIQP_CONDENSED.name, IPOPT.name),
     "ipopt": (IPOPT.name,),
 }
-#: the joint QP's: PIQP at the floor from the start, then IPOPT
-JOINT_QP_CHAIN: dict[str, tuple[str, ...]] = {"piqp": (PIQP_FLOOR.name, IPOPT.name), "ipopt": (IPOPT.name,)}
+#: the joint QP's: tight PIQP at the floor, PIQP at the floor, then IPOPT
+JOINT_QP_CHAIN: dict[str, tuple[str, ...]] = {
+    "piqp": (PIQP_TIGHT_JOINT.name, PIQP_FLOOR.name, IPOPT.name),
+    "ipopt": (IPOPT.name,),
+}
 #: the PIQP retries of a corridor QP (what ``aam-vcg bench`` counts as ``qp_retries``)
 PIQP_RETRIES: tuple[str, ...] = tuple(
     name for name in CORRIDOR_QP_CHAIN["piqp"][1:] if QP_PROFILES[name].backend == "piqp"

@@ -1,5 +1,6 @@
-"""The retries of the corridor and joint QPs (planners.solvers.retries.with_fallbacks): PIQP with the
-regularization floor 1e-8, PIQP with the equality rows condensed in its KKT matrix, then IPOPT.
+"""The retries of the corridor and joint QPs (planners.solvers.retries.with_fallbacks): PIQP at the
+tight relative tolerance (default floor, then the floor 1e-8), PIQP at its usual tolerance, at the
+floor, with the equality rows condensed in its KKT matrix, then IPOPT.
 
 The rule on stand-in solves first; then in the real pipeline, where each retry is made necessary on
 purpose (the attempts before it are built with a 2-iteration limit, so they really stall on every
@@ -18,7 +19,17 @@ from planners.corridors.joint_qp import JointCorridorQP
 from planners.corridors.screened_qp import ScreenedCorridorQP
 from planners.results import SolveRecord
 from planners.solvers.retries import with_fallbacks
-from planners.solvers.settings import CORRIDOR_QP_CHAIN, PIQP_CONDENSED, PIQP_FLOOR
+from planners.solvers.settings import (
+    CORRIDOR_QP_CHAIN,
+    JOINT_QP_CHAIN,
+    PIQP,
+    PIQP_CONDENSED,
+    PIQP_FLOOR,
+    PIQP_TIGHT,
+    PIQP_TIGHT_FLOOR,
+    PIQP_TIGHT_JOINT,
+    QP_PROFILES,
+)
 
 PIQP_CHAIN = CORRIDOR_QP_CHAIN["piqp"]
 FLOOR, CONDENSED = PIQP_FLOOR.name, PIQP_CONDENSED.name
@@ -38,42 +49,54 @@ def solver(outcomes: dict[str, bool], calls: list[str]):
     return solve
 
 
+def stalled_until(chain: tuple[str, ...], k: int) -> dict[str, bool]:
+    """The attempts of ``chain`` before the ``k``-th fail, the rest succeed."""
+    return {name: i >= k for i, name in enumerate(chain)}
+
+
+def test_the_chains_in_order():
+    """Tight before usual, the default floor before the higher one, IPOPT last; the tight attempts of a
+    corridor QP capped below the QP's limit, the joint QP's not."""
+    assert PIQP_CHAIN == (PIQP_TIGHT.name, PIQP_TIGHT_FLOOR.name, PIQP.name, FLOOR, CONDENSED, "ipopt")
+    assert JOINT_QP_CHAIN["piqp"] == (PIQP_TIGHT_JOINT.name, FLOOR, "ipopt")
+    for name in PIQP_CHAIN[:2]:
+        settings = QP_PROFILES[name].piqp_settings(1000)
+        assert settings["eps_rel"] < QP_PROFILES[PIQP.name].piqp_settings(1000)["eps_rel"]
+        assert settings["max_iter"] < 1000 and QP_PROFILES[name].piqp_settings(3)["max_iter"] == 3
+    assert PIQP_TIGHT_JOINT.piqp_settings(1000)["max_iter"] == 1000
+
+
 def test_success_needs_no_fallback():
     calls = []
-    result = with_fallbacks(PIQP_CHAIN, solver({"piqp": True, FLOOR: True, CONDENSED: True, "ipopt": True}, calls))
-    assert calls == ["piqp"] and result.record.return_status == "solved"
+    result = with_fallbacks(PIQP_CHAIN, solver(stalled_until(PIQP_CHAIN, 0), calls))
+    assert calls == [PIQP_CHAIN[0]] and result.record.return_status == "solved"
 
 
-def test_a_failed_piqp_qp_is_retried_with_the_floor_first():
+@pytest.mark.parametrize("k", range(1, len(PIQP_CHAIN) - 1))
+def test_a_failed_attempt_is_retried_with_the_next_profile(k):
+    """The first ``k`` attempts stall: the ``k``-th solves, its record names every attempt (the latest
+    first) and its seconds are their sum."""
     calls = []
-    result = with_fallbacks(PIQP_CHAIN, solver({"piqp": False, FLOOR: True, CONDENSED: True, "ipopt": True}, calls))
-    assert calls == ["piqp", FLOOR] and result.record.success
-    assert result.record.return_status == f"{FLOOR} after piqp (max iterations reached): solved"
-    assert result.record.seconds == pytest.approx(1.0)
-
-
-def test_then_with_the_condensed_kkt():
-    calls = []
-    result = with_fallbacks(PIQP_CHAIN, solver({"piqp": False, FLOOR: False, CONDENSED: True, "ipopt": True}, calls))
-    assert calls == ["piqp", FLOOR, CONDENSED] and result.record.success
-    assert result.record.return_status == (
-        f"{CONDENSED} after {FLOOR} (max iterations reached) after piqp (max iterations reached): solved"
-    )
-    assert result.record.seconds == pytest.approx(1.5)
+    result = with_fallbacks(PIQP_CHAIN, solver(stalled_until(PIQP_CHAIN, k), calls))
+    assert calls == list(PIQP_CHAIN[: k + 1]) and result.record.success
+    attempts = " after ".join(f"{b} (max iterations reached)" for b in reversed(PIQP_CHAIN[:k]))
+    assert result.record.return_status == f"{PIQP_CHAIN[k]} after {attempts}: solved"
+    assert result.record.seconds == pytest.approx(0.5 * (k + 1))
 
 
 @pytest.mark.parametrize("ipopt_ok", [True, False])
 def test_then_with_ipopt_and_says_so(ipopt_ok):
     calls = []
-    outcomes = {"piqp": False, FLOOR: False, CONDENSED: False, "ipopt": ipopt_ok}
+    outcomes = {**stalled_until(PIQP_CHAIN, len(PIQP_CHAIN)), "ipopt": ipopt_ok}
     result = with_fallbacks(PIQP_CHAIN, solver(outcomes, calls))
-    assert calls == ["piqp", FLOOR, CONDENSED, "ipopt"]
+    assert calls == list(PIQP_CHAIN)
     assert result.record.success is ipopt_ok
     assert result.record.return_status.startswith(
         f"ipopt after {CONDENSED} (max iterations reached) after {FLOOR} (max iterations reached) "
-        "after piqp (max iterations reached): "
+        f"after piqp (max iterations reached) after {PIQP_TIGHT_FLOOR.name} (max iterations reached) "
+        f"after {PIQP_TIGHT.name} (max iterations reached): "
     )
-    assert result.record.seconds == pytest.approx(2.0)
+    assert result.record.seconds == pytest.approx(0.5 * len(PIQP_CHAIN))
 
 
 def test_explicit_retries_and_the_ipopt_backend():
@@ -131,20 +154,13 @@ def assert_same_allocation(outcome, reference) -> None:
     assert outcome.central_calls == reference.central_calls
 
 
-@pytest.mark.parametrize(
-    ("stalled", "solved_by"),
-    [
-        (("piqp",), FLOOR),
-        (("piqp", FLOOR), CONDENSED),
-        (("piqp", FLOOR, CONDENSED), "ipopt"),
-    ],
-    ids=["floor", "condensed", "ipopt"],
-)
-def test_a_stalled_corridor_qp_is_solved_by_the_next_retry(unretried, stalled, solved_by):
+@pytest.mark.parametrize("k", range(1, len(PIQP_CHAIN)), ids=PIQP_CHAIN[1:])
+def test_a_stalled_corridor_qp_is_solved_by_the_next_retry(unretried, k):
     """Every corridor QP of a run (Stage 2, final re-solve, execution) stalls to its iteration limit
     with the ``stalled`` PIQP settings; the first retry not stalled solves each of them, its record
     names every attempt, and the run is the unretried one to the QP tolerance."""
     problem, runs = unretried
+    stalled, solved_by = PIQP_CHAIN[:k], PIQP_CHAIN[k]
     outcome = planners.run(problem, [1.0, 100.0], "P1", cache=StallingCache(stalled))
     attempts = " after ".join(f"{b} (max iterations reached)" for b in reversed(stalled))
     records = [r for r in outcome.solver_records if r.stage in CORRIDOR_STAGES]
@@ -155,19 +171,23 @@ def test_a_stalled_corridor_qp_is_solved_by_the_next_retry(unretried, stalled, s
     assert_same_allocation(outcome, runs["P1"])
 
 
-def test_a_stalled_joint_qp_falls_back_to_ipopt(unretried):
-    """P5's joint QP has PIQP's floor from the start, so a stalled one goes to IPOPT directly."""
+@pytest.mark.parametrize("k", [1, 2], ids=JOINT_QP_CHAIN["piqp"][1:])
+def test_a_stalled_joint_qp_is_solved_by_the_next_retry(unretried, k):
+    """P5's joint QP has PIQP's floor from the start: a stalled tight attempt goes to the usual
+    tolerance at the floor, and that one stalled too to IPOPT."""
     problem, runs = unretried
-    outcome = planners.run(problem, [1.0, 100.0], "P5", cache=StallingCache((FLOOR,)))
+    chain = JOINT_QP_CHAIN["piqp"]
+    outcome = planners.run(problem, [1.0, 100.0], "P5", cache=StallingCache(chain[:k]))
+    attempts = " after ".join(f"{b} (max iterations reached)" for b in reversed(chain[:k]))
     joint = [r for r in outcome.solver_records if r.stage == "joint"]
-    assert joint and all(r.return_status.startswith(f"ipopt after {FLOOR} (max iterations reached): ") for r in joint)
+    assert joint and all(r.return_status.startswith(f"{chain[k]} after {attempts}: ") for r in joint)
     assert_same_allocation(outcome, runs["P5"])
 
 
 def test_every_retry_stalled_is_corridor_failed(unretried):
     """With IPOPT stalled too, the retries run out: the documented status, not an exception."""
     problem, _ = unretried
-    outcome = planners.run(problem, [1.0, 100.0], "P1", cache=StallingCache(CORRIDOR_QP_CHAIN["piqp"]))
+    outcome = planners.run(problem, [1.0, 100.0], "P1", cache=StallingCache(PIQP_CHAIN))
     assert outcome.status is planners.Status.CORRIDOR_FAILED
     assert "ipopt after piqp_condensed (max iterations reached) after piqp_floor" in outcome.message
 
