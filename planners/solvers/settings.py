@@ -16,20 +16,19 @@ Why each value (measured; the numbers are in docs/performance.md):
 - 20 Ruiz preconditioner iterations instead of PIQP's 10 in the corridor and joint QPs: with a x100
   report a joint QP otherwise took 10x longer (0.8 s instead of 0.09 s on paper-nominal); 30 and 50
   end the same.
-- The corridor and joint QPs to PIQP's absolute tolerance 1e-10 instead of 1e-8 (relative 1e-9
-  as before): at 1e-8 the cost, scaled to one, is flat enough that two formulations of the same
-  corridor QP (the symbolic one and the screened one) ended 2 mm apart and their social
-  valuations 1.5e-7 apart on paper-nominal; at 1e-10, 6e-5 m and 9e-10, for 3-4 more iterations.
-  A relative tolerance of 1e-11 as well (7e-11 apart there) stalled PIQP to its iteration limit on
-  final and execution QPs beside a x100 report (paper-scaling N = 5: three under P6, two of them
-  solved only by IPOPT); at 1e-9 none stalls on paper-scaling N = 4-5 under P4 and P6.
-- A corridor or joint QP's first attempts at PIQP's relative tolerance 1e-11: at 1e-9 alone a P6
-  pivot (a joint QP whose optimum is ~60 |V|, the misreporter's x100 cost in it) ended 3.3e-7 of
-  |V| apart between two CPUs, and V 3.5e-8 apart once the joint QPs alone were tight (a final
-  re-solve then stopped elsewhere); with every QP tight first, V agrees to 1.9e-10 and transfers to
-  5.5e-9. Where PIQP stalls at 1e-11 (a QP beside a x100 report), the corridor attempts stop at
-  200 iterations and the chain goes on at 1e-9; a joint QP needs up to ~1,000 iterations there
-  (Monte Carlo draw 3), so its tight attempt keeps the QP's limit.
+- The corridor and joint QPs to PIQP's absolute tolerance 1e-10 instead of 1e-8: at 1e-8 the
+  cost, scaled to one, is flat enough that two formulations of the same corridor QP (the symbolic
+  one and the screened one) ended 2 mm apart and their social valuations 1.5e-7 apart on
+  paper-nominal; at 1e-10, 6e-5 m and 9e-10, for 3-4 more iterations.
+- Their relative tolerance: 1e-11 on a first attempt, 1e-9 after it. At 1e-9 alone a P6 pivot
+  (a joint QP whose optimum is ~60 |V|, the misreporter's x100 cost in it) ended 3.3e-7 of |V|
+  apart between two CPUs; with only the joint QPs at 1e-11, V 3.5e-8 apart (a final re-solve then
+  stopped elsewhere); with every QP at 1e-11 first, V agrees to 1.9e-10 and transfers to 5.5e-9.
+  1e-11 as the only tolerance stalled PIQP to its iteration limit on final and execution QPs beside
+  a x100 report (paper-scaling N = 5: three under P6, two of them solved only by IPOPT), so a
+  corridor QP's tight attempts stop at 200 iterations and the chain goes on at 1e-9; a joint QP
+  needs up to ~1,000 iterations at 1e-11 (Monte Carlo draw 3), so its tight attempt keeps the QP's
+  limit.
 - The corridor QP's retries: a Stage-2 QP beside a x100 report that stalled to the limit at the
   default floor solved in 33 ms at the floor 1e-8 (paper-scaling N = 5); four stalled QPs of the
   paper-scaling bench (N = 5, 10, 15) all solve with the equality rows condensed in PIQP's KKT
@@ -89,9 +88,9 @@ CORRIDOR_ADD_TOL = 1e-8
 QP_MAX_ITER = 1000
 #: PIQP's settings in a corridor or joint QP (``max_iter`` is set per solver)
 PIQP_QP_SETTINGS: dict[str, Any] = {"verbose": False, "eps_abs": 1e-10, "eps_rel": 1e-9, "preconditioner_iter": 20}
-#: the relative tolerance of a corridor or joint QP's first attempt: the same QP on two CPUs then ends
-#: within 1e-8 of V (at 1e-9, 3.5e-8); where PIQP cannot reach it within :data:`TIGHT_QP_MAX_ITER`
-#: iterations (it stalls on some QPs beside a x100 report) the chain goes on at 1e-9
+#: the relative tolerance of a corridor or joint QP's first attempt (transfers then agree across CPUs to
+#: 5.5e-9 of |V|, 3.3e-7 at 1e-9); where a corridor QP does not reach it within :data:`TIGHT_QP_MAX_ITER`
+#: iterations (PIQP stalls on some QPs beside a x100 report) the chain goes on at 1e-9
 TIGHT_QP_EPS_REL = 1e-11
 TIGHT_QP_MAX_ITER = 200
 #: iteration limits of the SCP's QPs, and of its extrapolated trial QPs (a trial that PIQP cannot
