@@ -14,7 +14,7 @@ from typing import Any, Literal, get_args, get_type_hints
 import numpy as np
 
 from planners.errors import ValidationError, finite_number
-from planners.solvers.settings import CORRIDOR_SCREEN_MARGIN, NLP_MAX_ITER, QP_MAX_ITER, QpBackend
+from planners.solvers.settings import CORRIDOR_SCREEN_MARGIN, JOINT_SCREEN_MARGIN, NLP_MAX_ITER, QP_MAX_ITER, QpBackend
 from planners.variants import VARIANT_SPECS
 
 PivotMode = Literal["pipeline", "best"]
@@ -114,6 +114,9 @@ class MechanismOptions:
             slack at the guess is at most this (m), and add the rows their solution violates until
             every row holds (:mod:`planners.corridors.screened_qp`): the same QP's solution with
             fewer rows. ``inf``: every row from the start (the symbolic QP); IPOPT's QPs carry every row.
+        joint_screen_margin: the same for P5/P6's joint QP (:mod:`planners.corridors.screened_joint_qp`):
+            its items are (pair, step) with both agents' rows, and (agent, obstacle, step); an item left
+            out has its ``mu`` at the even split. ``inf``: the symbolic QP with every row.
         stage1_orders: the candidate passing orders Stage 1 starts from
             (:mod:`planners.stage1.passing_orders`): ``"guess"`` (the single documented start), an integer
             ``K`` (the landing order, then the ``K - 1`` orders nearest to it) or ``"all"``. The
@@ -135,6 +138,7 @@ class MechanismOptions:
     stage1_max_iter: int = NLP_MAX_ITER
     qp_max_iter: int = QP_MAX_ITER
     corridor_screen_margin: float = CORRIDOR_SCREEN_MARGIN
+    joint_screen_margin: float = JOINT_SCREEN_MARGIN
     stage1_orders: str | int | None = None
 
     def __post_init__(self) -> None:
@@ -157,10 +161,11 @@ class MechanismOptions:
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                 raise ValidationError(name, f"must be an integer >= 1, got {value!r}")
             object.__setattr__(self, name, int(value))
-        margin = self.corridor_screen_margin
-        if isinstance(margin, bool) or not isinstance(margin, (int, float, np.floating)) or not margin >= 0:
-            raise ValidationError("corridor_screen_margin", f"must be a number >= 0 (m) or inf, got {margin!r}")
-        object.__setattr__(self, "corridor_screen_margin", float(margin))
+        for name in ("corridor_screen_margin", "joint_screen_margin"):
+            margin = getattr(self, name)
+            if isinstance(margin, bool) or not isinstance(margin, (int, float, np.floating)) or not margin >= 0:
+                raise ValidationError(name, f"must be a number >= 0 (m) or inf, got {margin!r}")
+            object.__setattr__(self, name, float(margin))
         if self.stage1_orders is not None:
             check_orders_setting(self.stage1_orders)
 

@@ -37,7 +37,7 @@ from planners.results import AgentPlan, SolveRecord
 from planners.solvers.bounds import trajectory_bounds
 from planners.solvers.layout import TrajectoryLayout
 from planners.solvers.matrices import cost_matrices, dynamics_matrix
-from planners.solvers.piqp_sparse import PiqpQP
+from planners.solvers.piqp_sparse import PiqpQP, status_name
 from planners.solvers.settings import CORRIDOR_ADD_TOL, QP_PROFILES
 
 
@@ -128,14 +128,6 @@ class _RowPattern:
         return G, np.concatenate([o.ravel() for o in offset]), np.concatenate([g.ravel() for g in gap])
 
 
-def _status_name(piqp_status: str) -> str:
-    """PIQP's status in the words of CasADi's PIQP interface (the symbolic QP's records):
-    ``PIQP_MAX_ITER_REACHED`` is ``max iterations reached``, ``PIQP_PRIMAL_INFEASIBLE`` ``primal infeasible``."""
-    if piqp_status == "PIQP_MAX_ITER_REACHED":
-        return "max iterations reached"
-    return piqp_status.removeprefix("PIQP_").lower().replace("_", " ")
-
-
 def _at(values: np.ndarray, index: np.ndarray) -> np.ndarray:
     """``values[index]``, 0 where ``index`` is -1 (an obstacle row has no ``mu``)."""
     return np.append(values, 0.0)[index]
@@ -214,7 +206,7 @@ class ScreenedCorridorQP:
         states, controls = layout.split(z)
         mixing = mixing_low.copy() if fixed else mu
         cost = trajectory_cost(states[0], controls[0], agent.goal, *weights)
-        status = _status_name(solution.status) + (f" ({solves} QPs)" if solves > 1 else "")
+        status = status_name(solution.status) + (f" ({solves} QPs)" if solves > 1 else "")
         record = SolveRecord(stage, solution.solved, status, iterations, time.perf_counter() - started)
         return AgentPlan(states[0], controls[0], mixing, cost, record)
 

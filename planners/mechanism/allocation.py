@@ -22,6 +22,7 @@ import numpy as np
 from planners.cache import MechanismCache
 from planners.corridors.corridor_qp import CorridorData, CorridorQP, CorridorShape, least_mixing
 from planners.corridors.joint_qp import JointCorridorQP, JointShape
+from planners.corridors.screened_joint_qp import ScreenedJointQP, ScreenedJointShape
 from planners.corridors.screened_qp import ScreenedCorridorQP, ScreenedShape
 from planners.cost import trajectory_cost
 from planners.geometry.halfspaces import Halfspaces, build_halfspaces, nominal_margins, reconcile_mixing
@@ -196,14 +197,18 @@ def solve_joint_qp(
     cache: MechanismCache,
 ):
     """P5's joint corridor QP over all agents and splits (its retry chain
-    :data:`planners.solvers.settings.JOINT_QP_CHAIN`), the solver from ``cache``."""
+    :data:`planners.solvers.settings.JOINT_QP_CHAIN`), the solver from ``cache``: with screened rows
+    (:mod:`planners.corridors.screened_joint_qp`) for a PIQP profile and a finite
+    ``options.joint_screen_margin``, else the symbolic QP with every row."""
 
     def solve(profile: str):
         dims = (problem.n_agents, problem.horizon, obstacle_count(problem), problem.dynamics.dt, profile)
         shape = JointShape(*dims, options.inter_sample_safety, options.qp_max_iter)
-        return cache.solver(JointCorridorQP, shape).solve(
-            problem, weights, halfspaces, nominal, options.bounded_mixing, options.tie_break
-        )
+        if np.isfinite(options.joint_screen_margin) and QP_PROFILES[profile].backend == "piqp":
+            solver = cache.solver(ScreenedJointQP, ScreenedJointShape(shape, options.joint_screen_margin))
+        else:
+            solver = cache.solver(JointCorridorQP, shape)
+        return solver.solve(problem, weights, halfspaces, nominal, options.bounded_mixing, options.tie_break)
 
     return with_fallbacks(JOINT_QP_CHAIN[options.qp_backend], solve)
 

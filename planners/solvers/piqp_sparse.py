@@ -40,6 +40,14 @@ class QPSolution:
         return self.status == "solved" and bool(np.all(np.isfinite(self.x)))
 
 
+def status_name(piqp_status: str) -> str:
+    """PIQP's status in the words of CasADi's PIQP interface (the symbolic QPs' records):
+    ``PIQP_MAX_ITER_REACHED`` is ``max iterations reached``, ``PIQP_PRIMAL_INFEASIBLE`` ``primal infeasible``."""
+    if piqp_status == "PIQP_MAX_ITER_REACHED":
+        return "max iterations reached"
+    return piqp_status.removeprefix("PIQP_").lower().replace("_", " ")
+
+
 def _pattern(*matrices: sp.csc_matrix) -> tuple:
     return tuple((m.shape, m.indptr.tobytes(), m.indices.tobytes()) for m in matrices)
 

@@ -16,6 +16,7 @@ import pytest
 import planners
 from planners.corridors.corridor_qp import CorridorQP
 from planners.corridors.joint_qp import JointCorridorQP
+from planners.corridors.screened_joint_qp import ScreenedJointQP
 from planners.corridors.screened_qp import ScreenedCorridorQP
 from planners.results import SolveRecord
 from planners.solvers.retries import with_fallbacks
@@ -129,6 +130,8 @@ class StallingCache(planners.MechanismCache):
             shape = replace(shape, max_iter=STALL)
         if kind is ScreenedCorridorQP and shape.corridor.profile in self.stalled:
             shape = replace(shape, corridor=replace(shape.corridor, max_iter=STALL))
+        if kind is ScreenedJointQP and shape.joint.profile in self.stalled:
+            shape = replace(shape, joint=replace(shape.joint, max_iter=STALL))
         return super().solver(kind, shape)
 
 
