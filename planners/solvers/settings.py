@@ -26,7 +26,10 @@ Why each value (measured; the numbers are in docs/performance.md):
   stopped elsewhere); with every QP at 1e-11 first, V agrees to 1.9e-10 and transfers to 5.5e-9.
   1e-11 as the only tolerance stalled PIQP to its iteration limit on final and execution QPs beside
   a x100 report (paper-scaling N = 5: three under P6, two of them solved only by IPOPT), so a
-  corridor QP's tight attempts stop at 200 iterations and the chain goes on at 1e-9; a joint QP
+  corridor QP's tight attempts stop at 100 iterations and the chain goes on at 1e-9 (of 257
+  corridor QPs of the bench cases N = 2-5, the Monte Carlo draws 0-4 and paper-nominal, 249 reached
+  1e-11 at the first attempt: median 21 PIQP iterations, 99th percentile 92, at most 180; 200 at
+  first, 100 since it took P6's step on paper-scaling N = 5 from 2.34 s to 1.86 s); a joint QP
   needs up to ~1,000 iterations at 1e-11 (Monte Carlo draw 3), so its tight attempt keeps the QP's
   limit.
 - The corridor QP's retries: a Stage-2 QP beside a x100 report that stalled to the limit at the
@@ -98,7 +101,7 @@ PIQP_QP_SETTINGS: dict[str, Any] = {"verbose": False, "eps_abs": 1e-10, "eps_rel
 #: 5.5e-9 of |V|, 3.3e-7 at 1e-9); where a corridor QP does not reach it within :data:`TIGHT_QP_MAX_ITER`
 #: iterations (PIQP stalls on some QPs beside a x100 report) the chain goes on at 1e-9
 TIGHT_QP_EPS_REL = 1e-11
-TIGHT_QP_MAX_ITER = 200
+TIGHT_QP_MAX_ITER = 100
 #: iteration limits of the SCP's QPs, and of its extrapolated trial QPs (a trial that PIQP cannot
 #: solve quickly is dropped)
 SCP_QP_MAX_ITER = 500
