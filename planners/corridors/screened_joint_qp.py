@@ -30,6 +30,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from planners.corridors.joint_qp import JointShape, JointSolution
+from planners.corridors.screening import check_and_add, screened_items, screened_profile
 from planners.cost import trajectory_cost
 from planners.geometry.halfspaces import Halfspaces
 from planners.problem import Dynamics, Problem
@@ -38,7 +39,6 @@ from planners.solvers.bounds import trajectory_bounds
 from planners.solvers.layout import TrajectoryLayout
 from planners.solvers.matrices import cost_matrices, dynamics_matrix
 from planners.solvers.piqp_sparse import PiqpQP, status_name
-from planners.solvers.settings import CORRIDOR_ADD_TOL, QP_PROFILES
 
 
 @dataclass(frozen=True)
@@ -165,11 +165,7 @@ class ScreenedJointQP:
 
     def __init__(self, shape: ScreenedJointShape) -> None:
         joint = shape.joint
-        profile = QP_PROFILES[joint.profile]
-        if profile.backend != "piqp":
-            raise ValueError(f"profile: a screened joint QP is solved by PIQP, got {joint.profile!r}")
-        if not shape.screen_margin >= 0.0:
-            raise ValueError(f"screen_margin: expected a number >= 0, got {shape.screen_margin!r}")
+        profile = screened_profile(joint.profile, shape.screen_margin, "joint")
         self.shape = shape
         self.pairs = list(combinations(range(joint.n_agents), 2))
         self.layout = TrajectoryLayout(joint.n_agents, joint.horizon)
@@ -214,28 +210,23 @@ class ScreenedJointQP:
             return sign * (h + gap * mu_at_rest - G @ z)
 
         z_start = np.clip(layout.pack(nominal.states, nominal.controls), lbz, ubz)
-        active = np.zeros(rows.n_items, dtype=bool)
-        np.logical_or.at(active, rows.item, slack(z_start) <= self.shape.screen_margin)
-        solves = iterations = 0
+        active = screened_items(rows.item, slack(z_start), rows.n_items, self.shape.screen_margin)
         self._qp.reset()  # a solve never depends on the solves before it
-        while True:
-            z, mu, solution = self._solve_active(G, h, gap, active, P, q, lbz, ubz, mu_low, mu_high, mu_0, weight)
-            solves, iterations = solves + 1, iterations + solution.iterations
-            if not solution.solved:
-                break
-            violated = ~active[rows.item] & (slack(z) < -CORRIDOR_ADD_TOL)
-            if not violated.any():
-                break
-            active[rows.item[violated]] = True
-        self.rounds += solves
-        states, controls = layout.split(z)
+        end = check_and_add(
+            lambda active: self._solve_active(G, h, gap, active, P, q, lbz, ubz, mu_low, mu_high, mu_0, weight),
+            slack,
+            rows.item,
+            active,
+        )
+        self.rounds += end.solves
+        states, controls = layout.split(end.z)
         mixing = np.zeros((joint.n_agents, joint.n_agents, T + 1))
         if n_p:
-            mu = mu.reshape(n_p, T + 1)
+            mu = end.extra.reshape(n_p, T + 1)
             mixing[first, second] = mu
             mixing[second, first] = 1.0 - mu
-        status = status_name(solution.status) + (f" ({solves} QPs)" if solves > 1 else "")
-        record = SolveRecord("joint", solution.solved, status, iterations, time.perf_counter() - started)
+        status = status_name(end.solution.status) + (f" ({end.solves} QPs)" if end.solves > 1 else "")
+        record = SolveRecord("joint", end.solution.solved, status, end.iterations, time.perf_counter() - started)
         return JointSolution(TrajectorySet(states, controls), mixing, record)
 
     def _solve_active(self, G, h, gap, active, P, q, lbz, ubz, mu_low, mu_high, mu_0, weight):

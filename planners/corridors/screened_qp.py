@@ -31,6 +31,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from planners.corridors.corridor_qp import CorridorData, CorridorShape
+from planners.corridors.screening import check_and_add, screened_items, screened_profile
 from planners.cost import trajectory_cost
 from planners.problem import AgentSpec, Dynamics
 from planners.results import AgentPlan, SolveRecord
@@ -38,7 +39,6 @@ from planners.solvers.bounds import trajectory_bounds
 from planners.solvers.layout import TrajectoryLayout
 from planners.solvers.matrices import cost_matrices, dynamics_matrix
 from planners.solvers.piqp_sparse import PiqpQP, status_name
-from planners.solvers.settings import CORRIDOR_ADD_TOL, QP_PROFILES
 
 
 @dataclass(frozen=True)
@@ -138,11 +138,7 @@ class ScreenedCorridorQP:
 
     def __init__(self, shape: ScreenedShape) -> None:
         corridor = shape.corridor
-        profile = QP_PROFILES[corridor.profile]
-        if profile.backend != "piqp":
-            raise ValueError(f"profile: a screened corridor QP is solved by PIQP, got {corridor.profile!r}")
-        if not shape.screen_margin >= 0.0:
-            raise ValueError(f"screen_margin: expected a number >= 0, got {shape.screen_margin!r}")
+        profile = screened_profile(corridor.profile, shape.screen_margin, "corridor")
         self.shape = shape
         self.layout = TrajectoryLayout(1, corridor.horizon)
         self._pattern = _RowPattern.build(corridor, self.layout)
@@ -186,28 +182,23 @@ class ScreenedCorridorQP:
 
         z_guess = np.clip(layout.pack(guess_states[None], guess_controls[None]), lbz, ubz)
         n_items = (corridor.n_others + corridor.n_obstacles) * (T + 1)
-        active = np.zeros(n_items, dtype=bool)
-        np.logical_or.at(active, pattern.item, slack(z_guess) <= self.shape.screen_margin)
+        active = screened_items(pattern.item, slack(z_guess), n_items, self.shape.screen_margin)
         n_mu = max(low.size, 1)
-        solves = iterations = 0
         self._qp.reset()  # a solve never depends on the solves before it
-        while True:
-            z, mu, solution = self._solve_active(
+        end = check_and_add(
+            lambda active: self._solve_active(
                 G, h, gap, active, P, q, lbz, ubz, mixing_low, mixing_high, tie_break / n_mu
-            )
-            solves, iterations = solves + 1, iterations + solution.iterations
-            if not solution.solved:
-                break
-            violated = ~active[pattern.item] & (slack(z) < -CORRIDOR_ADD_TOL)
-            if not violated.any():
-                break
-            active[pattern.item[violated]] = True
-        self.rounds += solves
-        states, controls = layout.split(z)
-        mixing = mixing_low.copy() if fixed else mu
+            ),
+            slack,
+            pattern.item,
+            active,
+        )
+        self.rounds += end.solves
+        states, controls = layout.split(end.z)
+        mixing = mixing_low.copy() if fixed else end.extra
         cost = trajectory_cost(states[0], controls[0], agent.goal, *weights)
-        status = status_name(solution.status) + (f" ({solves} QPs)" if solves > 1 else "")
-        record = SolveRecord(stage, solution.solved, status, iterations, time.perf_counter() - started)
+        status = status_name(end.solution.status) + (f" ({end.solves} QPs)" if end.solves > 1 else "")
+        record = SolveRecord(stage, end.solution.solved, status, end.iterations, time.perf_counter() - started)
         return AgentPlan(states[0], controls[0], mixing, cost, record)
 
     def _solve_active(self, G, h, gap, active, P, q, lbz, ubz, mixing_low, mixing_high, tie_break):

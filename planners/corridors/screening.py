@@ -1,0 +1,69 @@
+"""Check-and-add over screened items, shared by the screened corridor QP
+(:mod:`planners.corridors.screened_qp`) and the screened joint QP
+(:mod:`planners.corridors.screened_joint_qp`).
+
+Each row belongs to one *item*; the QP is solved over the rows of the items marked active, and the
+items with a row left out that the solution violates by more than
+:data:`planners.solvers.settings.CORRIDOR_ADD_TOL` (m) are added until none is.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from planners.solvers.piqp_sparse import QPSolution
+from planners.solvers.settings import CORRIDOR_ADD_TOL, QP_PROFILES, QpProfile
+
+
+def screened_profile(profile: str, screen_margin: float, what: str) -> QpProfile:
+    """The PIQP profile named ``profile`` of a screened ``what`` QP, with its margin checked."""
+    chosen = QP_PROFILES[profile]
+    if chosen.backend != "piqp":
+        raise ValueError(f"profile: a screened {what} QP is solved by PIQP, got {profile!r}")
+    if not screen_margin >= 0.0:
+        raise ValueError(f"screen_margin: expected a number >= 0, got {screen_margin!r}")
+    return chosen
+
+
+def screened_items(item: np.ndarray, slack: np.ndarray, n_items: int, screen_margin: float) -> np.ndarray:
+    """``(n_items,)``: the items with a row of ``slack <= screen_margin`` at the start."""
+    active = np.zeros(n_items, dtype=bool)
+    np.logical_or.at(active, item, slack <= screen_margin)
+    return active
+
+
+@dataclass(frozen=True, eq=False)
+class Screened:
+    """The last solve of :func:`check_and_add`: the trajectory ``z``, what else the solve returned
+    (``extra``: its ``mu``), PIQP's solution, the QPs solved and their iterations in all."""
+
+    z: np.ndarray
+    extra: Any
+    solution: QPSolution
+    solves: int
+    iterations: int
+
+
+def check_and_add(
+    solve_active: Callable[[np.ndarray], tuple[np.ndarray, Any, QPSolution]],
+    slack: Callable[[np.ndarray], np.ndarray],
+    item: np.ndarray,
+    active: np.ndarray,
+) -> Screened:
+    """``solve_active(active)`` until the solution holds every row left out (``slack(z)`` of each row,
+    >= 0 where it holds; ``item`` the item of each row) or a solve fails; ``active`` grows in place."""
+    solves = iterations = 0
+    while True:
+        z, extra, solution = solve_active(active)
+        solves, iterations = solves + 1, iterations + solution.iterations
+        if not solution.solved:
+            break
+        violated = ~active[item] & (slack(z) < -CORRIDOR_ADD_TOL)
+        if not violated.any():
+            break
+        active[item[violated]] = True
+    return Screened(z, extra, solution, solves, iterations)
