@@ -86,9 +86,9 @@ PIQP_REGULARIZATION_FLOOR = 1e-8
 CORRIDOR_SCREEN_MARGIN = 5.0
 #: the default ``MechanismOptions.joint_screen_margin`` (m), the same for P5/P6's joint QP
 #: (:mod:`planners.corridors.screened_joint_qp`). Measured on a P6 step of paper-scaling N = 5 with
-#: the x100 report (six joint QPs, PIQP at 1e-11): 2.37 s with every item within 5 m, 1.06 s within
-#: 1 m and 1.19 s within 0 m (there two or three check-and-add rounds each); every row holds at the
-#: first solve from 1 m on.
+#: the x100 report (six joint QPs, PIQP at 1e-11): 2.87 s for the symbolic QP with every row, 2.69 s
+#: screened with the items within 5 m, 1.10 s within 1 m and 1.19 s within 0 m (there two or three
+#: check-and-add rounds each); every row holds at the first solve from 1 m on.
 JOINT_SCREEN_MARGIN = 1.0
 #: a screened corridor QP adds the items with a row left out that its solution violates by more than
 #: this (m); PIQP's own residuals on the rows it carries are of this order
