@@ -54,6 +54,16 @@ class JointSolution:
     record: SolveRecord
 
 
+def cost_scale(problem: Problem, weights, nominal: TrajectorySet) -> float:
+    """``c`` of the joint QP's ``c sum_i J_i``: one over the reported social cost of ``nominal`` (at
+    least one), so the QP's cost is of order one."""
+    nominal_cost = sum(
+        trajectory_cost(nominal.states[i], nominal.controls[i], a.goal, *weights[i])
+        for i, a in enumerate(problem.agents)
+    )
+    return 1.0 / max(nominal_cost, 1.0)
+
+
 class JointCorridorQP:
     """The P5 joint QP for one shape, built once."""
 
@@ -155,10 +165,6 @@ class JointCorridorQP:
             ubz[mu_idx[:, q]] = high[i, j]
         mu_guess = np.stack([0.5 * (low[i, j] + high[i, j]) for i, j in self.pairs], axis=1) if self.pairs else None
         z0 = np.clip(self.layout.pack(nominal.states, nominal.controls, mu_guess), lbz, ubz)
-        nominal_cost = sum(
-            trajectory_cost(nominal.states[i], nominal.controls[i], a.goal, *weights[i])
-            for i, a in enumerate(problem.agents)
-        )
         n_mu = max(len(self.pairs) * (T + 1), 1)
         values = {
             **{
@@ -171,7 +177,7 @@ class JointCorridorQP:
             "obstacle_offset": halfspaces.obstacle_offset,
             "corridor_radius": halfspaces.radius,
             "tie_break": tie_break / n_mu,
-            "cost_scale": 1.0 / max(nominal_cost, 1.0),
+            "cost_scale": cost_scale(problem, weights, nominal),
         }
         if self.shape.inter_sample:
             if not halfspaces.inter_sample:

@@ -29,9 +29,14 @@ from itertools import combinations
 import numpy as np
 import scipy.sparse as sp
 
-from planners.corridors.joint_qp import JointShape, JointSolution
-from planners.corridors.screening import check_and_add, screened_items, screened_profile
-from planners.cost import trajectory_cost
+from planners.corridors.joint_qp import JointShape, JointSolution, cost_scale
+from planners.corridors.screening import (
+    check_and_add,
+    mixing_columns,
+    row_bounds,
+    screened_items,
+    screened_profile,
+)
 from planners.geometry.halfspaces import Halfspaces
 from planners.problem import Dynamics, Problem
 from planners.results import SolveRecord, TrajectorySet
@@ -54,9 +59,9 @@ class ScreenedJointShape:
 class _JointRows:
     """Every row of one joint shape, built once, as index arrays into the halfspace library.
 
-    Row ``r`` reads the normal ``normal[source[r]]`` of its block (``block[r]``: 0 the pair sample
-    rows, 1 the pair inter-sample rows, 2 the obstacle sample rows, 3 the obstacle inter-sample rows),
-    at the pair ``(first, second)`` or (agent ``first``, obstacle ``second``), step or interval
+    Row ``r`` reads its normal, offset and gap from the library's arrays of its block (``block[r]``:
+    0 the pair sample rows, 1 the pair inter-sample rows, 2 the obstacle sample rows, 3 the obstacle
+    inter-sample rows), at the pair ``(first, second)`` or (agent ``first``, obstacle ``second``), step or interval
     ``step`` and control point ``point``; ``upper`` marks ``n'P - g mu <= s - r_c`` (the first agent's
     side), the others are ``>=`` rows; ``item`` is its item and ``mixing`` the index of its ``mu`` in
     ``(pair, step)`` order (-1: an obstacle row). ``G`` holds the pattern (``P^0 = p_k``,
@@ -168,6 +173,8 @@ class ScreenedJointQP:
         profile = screened_profile(joint.profile, shape.screen_margin, "joint")
         self.shape = shape
         self.pairs = list(combinations(range(joint.n_agents), 2))
+        # the agents i < j of each pair, as index arrays
+        self._first, self._second = (np.array([p[s] for p in self.pairs], dtype=int) for s in (0, 1))
         self.layout = TrajectoryLayout(joint.n_agents, joint.horizon)
         self._rows = _JointRows.build(joint, self.layout)
         self._D = dynamics_matrix(self.layout, Dynamics(dt=joint.dt))
@@ -190,13 +197,9 @@ class ScreenedJointQP:
             raise ValueError("this joint QP has inter-sample rows: the halfspaces need nominal states")
         T, n_p = joint.horizon, len(self.pairs)
         lbz, ubz = trajectory_bounds(layout, problem.agents, problem.dynamics)
-        nominal_cost = sum(
-            trajectory_cost(nominal.states[i], nominal.controls[i], a.goal, *weights[i])
-            for i, a in enumerate(problem.agents)
-        )
-        P, q = cost_matrices(layout, problem.agents, weights, 1.0 / max(nominal_cost, 1.0))
+        P, q = cost_matrices(layout, problem.agents, weights, cost_scale(problem, weights, nominal))
         low, high = halfspaces.mixing_bounds(bounded)
-        first, second = (np.array([p[s] for p in self.pairs], dtype=int) for s in (0, 1))
+        first, second = self._first, self._second
         # per mu (pair, step): its bounds and mu_0, the least of its tie-break term over them
         mu_low = low[first, second].reshape(-1) if n_p else np.zeros(0)
         mu_high = high[first, second].reshape(-1) if n_p else np.zeros(0)
@@ -234,17 +237,12 @@ class ScreenedJointQP:
         rows, nz = self._rows, self.layout.size
         selected = np.flatnonzero(active[rows.item])
         G, h, gap, upper = G[selected], h[selected], gap[selected], rows.upper[selected]
-        mu_rows = rows.mixing[selected]
-        mu_items = np.unique(mu_rows[mu_rows >= 0])
-        pair = np.flatnonzero(mu_rows >= 0)
-        column = np.searchsorted(mu_items, mu_rows[pair])
-        mu_part = sp.csr_matrix((-gap[pair], (pair, column)), shape=(len(selected), len(mu_items)))
+        G, mu_items = mixing_columns(G, gap, rows.mixing[selected])
         m = len(mu_items)
-        G = sp.hstack([G, mu_part], format="csc")
         P = sp.block_diag([P, sp.diags(np.full(m, 2.0 * weight))], format="csc")
         q = np.concatenate([q, np.full(m, -weight)])  # w (mu - 1/2)^2 = 1/2 (2w) mu^2 - w mu + w/4
         D = sp.hstack([self._D, sp.csc_matrix((self._D.shape[0], m))], format="csc")
-        h_l, h_u = np.where(upper, -np.inf, h), np.where(upper, h, np.inf)
+        h_l, h_u = row_bounds(h, upper)
         x_l = np.concatenate([lbz, mu_low[mu_items]])
         x_u = np.concatenate([ubz, mu_high[mu_items]])
         solution = self._qp.solve(P, q, D, np.zeros(D.shape[0]), G, h_l, h_u, x_l, x_u)

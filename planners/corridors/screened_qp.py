@@ -31,7 +31,13 @@ import numpy as np
 import scipy.sparse as sp
 
 from planners.corridors.corridor_qp import CorridorData, CorridorShape
-from planners.corridors.screening import check_and_add, screened_items, screened_profile
+from planners.corridors.screening import (
+    check_and_add,
+    mixing_columns,
+    row_bounds,
+    screened_items,
+    screened_profile,
+)
 from planners.cost import trajectory_cost
 from planners.problem import AgentSpec, Dynamics
 from planners.results import AgentPlan, SolveRecord
@@ -210,19 +216,13 @@ class ScreenedCorridorQP:
         nz = self.layout.size
         mu_items = np.zeros(0, dtype=int)
         if not fixed:
-            mu_rows = pattern.mixing[selected]
-            mu_items = np.unique(mu_rows[mu_rows >= 0])
-            pair = np.flatnonzero(mu_rows >= 0)
-            column = np.searchsorted(mu_items, mu_rows[pair])
-            mu_part = sp.csr_matrix((-gap[selected][pair], (pair, column)), shape=(len(selected), len(mu_items)))
-            G = sp.hstack([G, mu_part], format="csr")
+            G, mu_items = mixing_columns(G, gap[selected], pattern.mixing[selected])
             P = sp.block_diag([P, sp.csc_matrix((len(mu_items), len(mu_items)))], format="csc")
             q = np.concatenate([q, np.full(len(mu_items), tie_break)])
             D = sp.hstack([D, sp.csc_matrix((D.shape[0], len(mu_items)))], format="csc")
             lbz = np.concatenate([lbz, np.ravel(mixing_low)[mu_items]])
             ubz = np.concatenate([ubz, np.ravel(mixing_high)[mu_items]])
-        h_l = np.where(upper, -np.inf, h)
-        h_u = np.where(upper, h, np.inf)
+        h_l, h_u = row_bounds(h, upper)
         solution = self._qp.solve(P, q, D, np.zeros(D.shape[0]), G.tocsc(), h_l, h_u, lbz, ubz)
         z = solution.x[:nz]
         mu = np.array(mixing_low, dtype=float, copy=True)

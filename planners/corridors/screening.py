@@ -14,9 +14,16 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import scipy.sparse as sp
 
 from planners.solvers.piqp_sparse import QPSolution
 from planners.solvers.settings import CORRIDOR_ADD_TOL, QP_PROFILES, QpProfile
+
+
+def screens(profile: str, screen_margin: float) -> bool:
+    """Whether a QP of the profile named ``profile`` is solved screened: a PIQP profile and a finite
+    ``screen_margin`` (an IPOPT profile, or ``inf``, keeps the symbolic QP with every row)."""
+    return bool(np.isfinite(screen_margin)) and QP_PROFILES[profile].backend == "piqp"
 
 
 def screened_profile(profile: str, screen_margin: float, what: str) -> QpProfile:
@@ -34,6 +41,21 @@ def screened_items(item: np.ndarray, slack: np.ndarray, n_items: int, screen_mar
     active = np.zeros(n_items, dtype=bool)
     np.logical_or.at(active, item, slack <= screen_margin)
     return active
+
+
+def mixing_columns(G: sp.spmatrix, gap: np.ndarray, mixing: np.ndarray) -> tuple[sp.csc_matrix, np.ndarray]:
+    """``([G, M], mu_items)``: the rows ``G z - gap mu`` over the ``mu`` they use, ``mixing`` the index
+    of each row's ``mu`` (-1: none); ``mu_items`` the used indices in column order."""
+    mu_items = np.unique(mixing[mixing >= 0])
+    row = np.flatnonzero(mixing >= 0)
+    column = np.searchsorted(mu_items, mixing[row])
+    part = sp.csr_matrix((-gap[row], (row, column)), shape=(len(mixing), len(mu_items)))
+    return sp.hstack([G, part], format="csc"), mu_items
+
+
+def row_bounds(h: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(h_l, h_u)`` of PIQP's ``h_l <= G x <= h_u`` for rows ``<= h`` (``upper``) or ``>= h``."""
+    return np.where(upper, -np.inf, h), np.where(upper, h, np.inf)
 
 
 @dataclass(frozen=True, eq=False)

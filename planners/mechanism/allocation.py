@@ -24,6 +24,7 @@ from planners.corridors.corridor_qp import CorridorData, CorridorQP, CorridorSha
 from planners.corridors.joint_qp import JointCorridorQP, JointShape
 from planners.corridors.screened_joint_qp import ScreenedJointQP, ScreenedJointShape
 from planners.corridors.screened_qp import ScreenedCorridorQP, ScreenedShape
+from planners.corridors.screening import screens
 from planners.cost import trajectory_cost
 from planners.geometry.halfspaces import Halfspaces, build_halfspaces, nominal_margins, reconcile_mixing
 from planners.geometry.margins import corridor_gap
@@ -33,7 +34,7 @@ from planners.problem import Problem, Weights
 from planners.results import AgentPlan, Allocation, SolveRecord, TrajectorySet
 from planners.safety import pairwise_min_distance
 from planners.solvers.retries import with_fallbacks
-from planners.solvers.settings import CORRIDOR_QP_CHAIN, JOINT_QP_CHAIN, QP_PROFILES
+from planners.solvers.settings import CORRIDOR_QP_CHAIN, JOINT_QP_CHAIN
 from planners.stage1.initial_guess import initial_guess
 from planners.stage1.passing_orders import Order, candidate_orders
 from planners.stage1.solve import solve_stage1
@@ -48,7 +49,7 @@ def corridor_solver(problem: Problem, cache: MechanismCache, profile: str, optio
     and a finite ``options.corridor_screen_margin``, else the symbolic QP with every row."""
     dims = (problem.horizon, problem.n_agents - 1, obstacle_count(problem), problem.dynamics.dt, profile)
     shape = CorridorShape(*dims, options.inter_sample_safety, options.qp_max_iter, fixed)
-    if np.isfinite(options.corridor_screen_margin) and QP_PROFILES[profile].backend == "piqp":
+    if screens(profile, options.corridor_screen_margin):
         return cache.solver(ScreenedCorridorQP, ScreenedShape(shape, options.corridor_screen_margin))
     return cache.solver(CorridorQP, shape)
 
@@ -204,7 +205,7 @@ def solve_joint_qp(
     def solve(profile: str):
         dims = (problem.n_agents, problem.horizon, obstacle_count(problem), problem.dynamics.dt, profile)
         shape = JointShape(*dims, options.inter_sample_safety, options.qp_max_iter)
-        if np.isfinite(options.joint_screen_margin) and QP_PROFILES[profile].backend == "piqp":
+        if screens(profile, options.joint_screen_margin):
             solver = cache.solver(ScreenedJointQP, ScreenedJointShape(shape, options.joint_screen_margin))
         else:
             solver = cache.solver(JointCorridorQP, shape)

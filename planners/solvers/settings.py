@@ -98,7 +98,7 @@ QP_MAX_ITER = 1000
 #: PIQP's settings in a corridor or joint QP (``max_iter`` is set per solver)
 PIQP_QP_SETTINGS: dict[str, Any] = {"verbose": False, "eps_abs": 1e-10, "eps_rel": 1e-9, "preconditioner_iter": 20}
 #: the relative tolerance of a corridor or joint QP's first attempt (transfers then agree across CPUs to
-#: 5.5e-9 of |V|, 3.3e-7 at 1e-9); where a corridor QP does not reach it within :data:`TIGHT_QP_MAX_ITER`
+#: 1.8e-9 of |V|, 3.3e-7 at 1e-9); where a corridor QP does not reach it within :data:`TIGHT_QP_MAX_ITER`
 #: iterations (PIQP stalls on some QPs beside a x100 report) the chain goes on at 1e-9
 TIGHT_QP_EPS_REL = 1e-11
 TIGHT_QP_MAX_ITER = 100

@@ -9,7 +9,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planners.corridors.screening import check_and_add, screened_items, screened_profile
+from planners.corridors.screening import (
+    check_and_add,
+    mixing_columns,
+    row_bounds,
+    screened_items,
+    screened_profile,
+    screens,
+)
 from planners.solvers.piqp_sparse import QPSolution
 from planners.solvers.settings import CORRIDOR_ADD_TOL
 
@@ -74,3 +81,19 @@ def test_a_screened_qp_needs_a_piqp_profile_and_a_margin():
         screened_profile("ipopt", 1.0, "joint")
     with pytest.raises(ValueError, match="screen_margin"):
         screened_profile("piqp", float("nan"), "corridor")
+
+
+def test_only_a_piqp_profile_with_a_finite_margin_is_screened():
+    assert screens("piqp_tight", 1.0) and screens("piqp", 0.0)
+    assert not screens("piqp", float("inf")) and not screens("ipopt", 1.0)
+
+
+def test_mixing_columns_and_row_bounds():
+    """Rows 0 and 2 use mu 5, row 1 none, row 3 mu 2: two columns in index order, -gap in them."""
+    G = np.eye(4)
+    full, mu_items = mixing_columns(G, np.array([1.0, 9.0, 3.0, 4.0]), np.array([5, -1, 5, 2]))
+    np.testing.assert_array_equal(mu_items, [2, 5])
+    np.testing.assert_array_equal(full.toarray()[:, 4:], [[0, -1], [0, 0], [0, -3], [-4, 0]])
+    h_l, h_u = row_bounds(np.array([1.0, 2.0]), np.array([True, False]))
+    np.testing.assert_array_equal(h_l, [-np.inf, 2.0])
+    np.testing.assert_array_equal(h_u, [1.0, np.inf])
