@@ -13,6 +13,11 @@ solved by IPOPT, with check-and-add over every item.
    and IPOPT restarts from the solution (the new items at zero multipliers). An item outside ``S``
    with a positive margin is certified by that direction with zero multipliers, so the last
    solution is a KKT point of the lifted NLP over *all* items.
+4. When a restart fails (the items it added were crossed at the earlier solution, and IPOPT cannot
+   uncross them from there: paper-scaling N = 10 without agent 6 reports the problem infeasible),
+   IPOPT solves again from the coarse end, where they are not crossed, carrying every item so far;
+   check-and-add then goes on as in step 3. A first solve from the coarse end that fails ends the
+   lifted phase.
 
 Departure from a hand-written interior-point method: IPOPT with MUMPS *is* a primal-dual interior
 point method with inertia correction on a sparse symmetric indefinite LDL' factorization; the
@@ -41,12 +46,14 @@ from planners.stage1.scp import CentralSCP, CoarseEnd
 
 @dataclass(frozen=True)
 class FineReport:
-    """What the lifted phase did: IPOPT iterations and solves, the items of the last solve, the scaled
-    KKT residual and the least margin over every item at the end, IPOPT's last status, seconds
-    (``build`` of the IPOPT graphs, ``solve`` inside IPOPT)."""
+    """What the lifted phase did: IPOPT iterations and solves, the solves that started at the coarse
+    end again after a failed restart (``returns``, module docstring step 4), the items of the last
+    solve, the scaled KKT residual and the least margin over every item at the end, IPOPT's last
+    status, seconds (``build`` of the IPOPT graphs, ``solve`` inside IPOPT)."""
 
     iterations: int
     solves: int
+    returns: int
     items: int
     kkt: float
     margin: float
@@ -65,12 +72,17 @@ class CentralLifted:
         self.rows, self.layout = self.scp.rows, self.scp.layout
         self.last_report: FineReport | None = None
 
-    def start(self, problem: Problem, end: CoarseEnd, required: np.ndarray) -> tuple[np.ndarray, LiftedPoint]:
-        """The items ``S`` and the warm start at the coarse end (module docstring, step 2)."""
+    def start(
+        self, problem: Problem, end: CoarseEnd, required: np.ndarray, carried: np.ndarray | None = None
+    ) -> tuple[np.ndarray, LiftedPoint]:
+        """The items ``S`` and the warm start at the coarse end (module docstring, step 2), with the
+        items ``carried`` (indices) as well when given (step 4)."""
         relative = self.rows.relative(problem, end.z)
         directions = self.rows.directions(relative)
         active = self.rows.margins(relative, directions, required) <= self.settings.screen_margin
         active[end.items] = True
+        if carried is not None:
+            active[carried] = True
         items = np.flatnonzero(active)
         M = self.rows.rows_per_item
         lam = np.zeros((self.rows.size, M))
@@ -86,13 +98,19 @@ class CentralLifted:
         settings, rows, M = self.settings, self.rows, self.rows.rows_per_item
         required = rows.required(problem)
         items, start = self.start(problem, end, required)
-        iterations = solves = 0
+        iterations = solves = returns = 0
         built = solved = 0.0
+        from_coarse = True  # this solve starts at the coarse end, not at an earlier solution
         while True:
             nlp = LiftedNLP.build(rows, problem, data, items, required)
             solution = solve_lifted_ipopt(nlp, start, settings)
             iterations, solves = iterations + solution.iterations, solves + 1
             built, solved = built + solution.build_seconds, solved + solution.solve_seconds
+            if not solution.success and not from_coarse and solves <= settings.max_restarts:
+                items, start = self.start(problem, end, required, carried=items)  # step 4
+                from_coarse, returns = True, returns + 1
+                continue
+            from_coarse = False
             point = solution.point
             relative = rows.relative(problem, point.z)
             directions = rows.directions(relative)
@@ -109,7 +127,7 @@ class CentralLifted:
             start = LiftedPoint(point.z, n[items], lam[items], sigma[items], point.y, point.w)
         kkt = kkt_residual(nlp, point, settings) if solution.success else np.inf
         status = solution.status if solution.success else f"ipopt {solution.status}"
-        report = FineReport(iterations, solves, len(items), kkt, float(margins.min()), status, built, solved)
+        report = FineReport(iterations, solves, returns, len(items), kkt, float(margins.min()), status, built, solved)
         certified = solution.success and report.margin >= -settings.certify_tol and kkt <= settings.kkt_tol
         return (point if certified else None), report
 
@@ -137,9 +155,11 @@ class CentralLifted:
         trajectories = TrajectorySet(*self.layout.split(point.z))
         # the coarse phase's notes ("2 elastic QPs", ...) stay in the record (the bench counts them)
         notes = coarse.record.return_status.removeprefix("coarse_finished").strip(" ()")
+        returned = f" ({report.returns} from the coarse end again)" if report.returns else ""
         status = (
             f"converged ({coarse.record.iterations} coarse SCP iterations, {report.iterations} IPOPT iterations "
-            f"in {report.solves} solves, {report.items} items, KKT {report.kkt:.1e}{', ' + notes if notes else ''})"
+            f"in {report.solves} solves{returned}, {report.items} items, KKT {report.kkt:.1e}"
+            f"{', ' + notes if notes else ''})"
         )
         iterations = coarse.record.iterations + report.iterations
         record = SolveRecord("stage1", True, status, iterations, time.perf_counter() - started)

@@ -4,6 +4,8 @@ lower it; its pieces (the lifted NLP's numbers, the KKT residual, the coarse hoo
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -14,9 +16,10 @@ from planners.geometry.margins import separation_distance
 from planners.problem import as_report_multipliers, reported_weights
 from planners.results import TrajectorySet
 from planners.solvers.settings import LiftedSettings
+from planners.stage1 import fine
 from planners.stage1.fine import CentralLifted, lifted_reference
 from planners.stage1.initial_guess import initial_guess
-from planners.stage1.lifted import LiftedNLP, LiftedPoint, kkt_residual
+from planners.stage1.lifted import LiftedNLP, LiftedPoint, kkt_residual, solve_lifted_ipopt
 from planners.stage1.nlp import CentralShape
 from planners.stage1.scp import CentralSCP
 from planners.stage1.solve import solve_stage1
@@ -134,6 +137,33 @@ def test_a_failed_lifted_phase_falls_back_to_the_scp():
     scp = CentralSCP(shape).solve(problem, weights, guess)
     assert result.record.success and result.record.return_status.startswith("scp after lifted"), result.record
     np.testing.assert_array_equal(result.trajectories.states, scp.trajectories.states)
+
+
+def test_a_failed_restart_solves_again_from_the_coarse_end(monkeypatch):
+    """Step 4 of :mod:`planners.stage1.fine`: the restart (the second solve; the screen at 0 m makes
+    one on the nominal case, adding the items within 1 m) reports failure, so the next solve starts at the coarse end and carries
+    every item of the failed one; the lifted phase then ends certified."""
+    problem, weights, shape = bench_case(3)
+    calls = []
+
+    def failing_restart(nlp, start, settings=None, options=None):
+        calls.append((nlp.items.copy(), start.z.copy()))
+        solution = solve_lifted_ipopt(nlp, start, settings, options)
+        return replace(solution, status="Infeasible_Problem_Detected") if len(calls) == 2 else solution
+
+    monkeypatch.setattr(fine, "solve_lifted_ipopt", failing_restart)
+    solver = CentralLifted(shape, LiftedSettings(screen_margin=0.0, add_margin=1.0))
+    result = solver.solve(problem, weights, TrajectorySet(*initial_guess(problem)))
+    report = solver.last_report
+    assert result.record.return_status.startswith("converged") and "1 from the coarse end again" in (
+        result.record.return_status
+    ), result.record
+    assert report.returns == 1 and report.solves == len(calls) >= 3
+    (first_items, coarse_z), (failed_items, failed_z), (third_items, third_z) = calls[:3]
+    assert not np.array_equal(failed_z, coarse_z)  # the restart started at the first solution
+    np.testing.assert_array_equal(third_z, coarse_z)  # the solve after it at the coarse end
+    assert np.isin(failed_items, third_items).all() and len(failed_items) > len(first_items)
+    assert report.kkt <= solver.settings.kkt_tol and report.margin >= -solver.settings.certify_tol
 
 
 def test_the_option_runs_the_mechanism():
