@@ -140,9 +140,10 @@ def test_a_failed_lifted_phase_falls_back_to_the_scp():
 
 
 def test_a_failed_restart_solves_again_from_the_coarse_end(monkeypatch):
-    """Step 4 of :mod:`planners.stage1.fine`: the restart (the second solve; the screen at 0 m makes
-    one on the nominal case, adding the items within 1 m) reports failure, so the next solve starts at the coarse end and carries
-    every item of the failed one; the lifted phase then ends certified."""
+    """Step 4 of :mod:`planners.stage1.fine`: the restart (the second solve; the screen at 0 m and
+    adding the items within 1 m make one on the nominal case) reports failure, so the next solve
+    starts at the coarse end and carries every item of the failed one; the lifted phase then ends
+    certified."""
     problem, weights, shape = bench_case(3)
     calls = []
 
