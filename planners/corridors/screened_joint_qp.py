@@ -39,11 +39,11 @@ from planners.corridors.screening import (
 )
 from planners.geometry.halfspaces import Halfspaces
 from planners.problem import Dynamics, Problem
-from planners.results import SolveRecord, TrajectorySet
+from planners.results import TrajectorySet
 from planners.solvers.bounds import trajectory_bounds
 from planners.solvers.layout import TrajectoryLayout
 from planners.solvers.matrices import cost_matrices, dynamics_matrix
-from planners.solvers.piqp_sparse import PiqpQP, status_name
+from planners.solvers.piqp_sparse import PiqpQP
 
 
 @dataclass(frozen=True)
@@ -228,8 +228,7 @@ class ScreenedJointQP:
             mu = end.extra.reshape(n_p, T + 1)
             mixing[first, second] = mu
             mixing[second, first] = 1.0 - mu
-        status = status_name(end.solution.status) + (f" ({end.solves} QPs)" if end.solves > 1 else "")
-        record = SolveRecord("joint", end.solution.solved, status, end.iterations, time.perf_counter() - started)
+        record = end.record("joint", time.perf_counter() - started)
         return JointSolution(TrajectorySet(states, controls), mixing, record)
 
     def _solve_active(self, G, h, gap, active, P, q, lbz, ubz, mu_low, mu_high, mu_0, weight):

@@ -40,11 +40,11 @@ from planners.corridors.screening import (
 )
 from planners.cost import trajectory_cost
 from planners.problem import AgentSpec, Dynamics
-from planners.results import AgentPlan, SolveRecord
+from planners.results import AgentPlan
 from planners.solvers.bounds import trajectory_bounds
 from planners.solvers.layout import TrajectoryLayout
 from planners.solvers.matrices import cost_matrices, dynamics_matrix
-from planners.solvers.piqp_sparse import PiqpQP, status_name
+from planners.solvers.piqp_sparse import PiqpQP
 
 
 @dataclass(frozen=True)
@@ -203,8 +203,7 @@ class ScreenedCorridorQP:
         states, controls = layout.split(end.z)
         mixing = mixing_low.copy() if fixed else end.extra
         cost = trajectory_cost(states[0], controls[0], agent.goal, *weights)
-        status = status_name(end.solution.status) + (f" ({end.solves} QPs)" if end.solves > 1 else "")
-        record = SolveRecord(stage, end.solution.solved, status, end.iterations, time.perf_counter() - started)
+        record = end.record(stage, time.perf_counter() - started)
         return AgentPlan(states[0], controls[0], mixing, cost, record)
 
     def _solve_active(self, G, h, gap, active, P, q, lbz, ubz, mixing_low, mixing_high, tie_break):

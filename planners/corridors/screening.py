@@ -16,7 +16,8 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-from planners.solvers.piqp_sparse import QPSolution
+from planners.results import SolveRecord
+from planners.solvers.piqp_sparse import QPSolution, status_name
 from planners.solvers.settings import CORRIDOR_ADD_TOL, QP_PROFILES, QpProfile
 
 
@@ -68,6 +69,12 @@ class Screened:
     solution: QPSolution
     solves: int
     iterations: int
+
+    def record(self, stage: str, seconds: float) -> SolveRecord:
+        """The solver record of the screened QP: PIQP's last status, with the count of QPs when
+        rows were added, and the iterations of every QP."""
+        status = status_name(self.solution.status) + (f" ({self.solves} QPs)" if self.solves > 1 else "")
+        return SolveRecord(stage, self.solution.solved, status, self.iterations, seconds)
 
 
 def check_and_add(
