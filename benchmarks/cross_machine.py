@@ -20,8 +20,18 @@ each outcome is compared with the ``native`` one (:func:`planners.outcome.outcom
 ``V``, transfers and utilities relative to ``|V|``, positions and safety margins in metres, and
 whether the status, verdict, central calls, passing order and pivot sources are the same. The
 table is printed and the whole measurement (versions, CPU, every difference) written as JSON
-(default ``benchmarks/results/cross-machine-<date>-<commit>.json``). ``--worker DIR`` is the
-child's mode: run every case in this process and write each outcome JSON into ``DIR``.
+(default ``benchmarks/results/cross-machine-<date>-<commit>.json``).
+
+Two comparisons with another, real machine (run this where the other measurement was not made):
+
+- ``--references``: the reference set-up's outcomes against the regression references
+  (``tests/data/references``, made on the machine their ``made_with`` names), every quantity of
+  the table, for the cases both have;
+- ``--against FILE``: every set-up's ``V`` against every set-up's ``V`` in another machine's
+  measurement (its JSON keeps ``V`` per case), the largest relative difference per pair: a native
+  run here that matches an emulation there to the last digit shows the emulation is that machine.
+
+``--worker DIR`` is the child's mode: run every case in this process and write each outcome JSON into ``DIR``.
 """
 
 from __future__ import annotations
@@ -150,6 +160,59 @@ def table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def against_references(outcomes: dict[str, dict]) -> dict:
+    """``outcomes`` (one set-up's, by case) against the regression references of the same cases."""
+    sys.path.insert(0, str(ROOT / "tests"))
+    import reference_outcomes as refs
+
+    from planners.outcome import outcome_differences
+
+    rows, made = [], {}
+    for case in refs.CASES:
+        if case not in outcomes:
+            continue
+        stored = refs.load(case)
+        made[case] = {k: stored["made_with"].get(k) for k in ("commit", "cpu")}
+        rows.append({"case": case, **outcome_differences(stored["outcome"], outcomes[case])})
+    return {"made_with": made, "differences": rows}
+
+
+def references_table(result: dict) -> str:
+    lines = ["", "against the regression references (tests/data/references):", "| case | made on | same | "]
+    lines[-1] += " | ".join(f"{name} ({unit})" for name, unit in COLUMNS) + " |"
+    lines.append("| --- | --- | --- |" + " ---: |" * len(COLUMNS))
+    for row in result["differences"]:
+        made = result["made_with"][row["case"]]
+        same = "yes" if not row["exact"] else "no: " + ", ".join(row["exact"])
+        values = " | ".join(f"{row[name]:.1e}" for name, _ in COLUMNS)
+        lines.append(f"| {row['case']} | {made['cpu']} at {made['commit']} | {same} | {values} |")
+    return "\n".join(lines)
+
+
+def against_measurement(outcomes: dict[str, dict], other: dict, name: str) -> dict:
+    """The largest ``|V - V'| / |V'|`` over the common cases, for every set-up here against every
+    set-up of ``other`` (another machine's measurement JSON)."""
+    pairs = []
+    for here, by_case in outcomes.items():
+        for there, theirs in other["outcomes"].items():
+            common = [case for case in by_case if case in theirs]
+            if not common:
+                continue
+            gaps = [
+                abs(by_case[c]["social_valuation"] - theirs[c]["social_valuation"]) / abs(theirs[c]["social_valuation"])
+                for c in common
+            ]
+            pairs.append({"here": here, "there": there, "cases": len(common), "valuation": max(gaps)})
+    return {"measurement": name, "cpu": other.get("cpu"), "commit": other.get("commit"), "pairs": pairs}
+
+
+def against_table(result: dict) -> str:
+    lines = ["", f"V against {result['measurement']} ({result['cpu']} at {result['commit']}):"]
+    lines += ["| here | there | cases | largest V difference (of V) |", "| --- | --- | ---: | ---: |"]
+    lines += [f"| {p['here']} | {p['there']} | {p['cases']} | {p['valuation']:.1e} |" for p in result["pairs"]]
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--setups", default="native,avx2,generic", help="comma-separated; the first is the reference")
@@ -159,6 +222,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--jobs", type=int, default=1, help="set-ups run at once (each is one process)")
     parser.add_argument("--json", type=Path, default=None, help="where to write the measurement")
     parser.add_argument("--keep", type=Path, default=None, help="keep every outcome JSON under this directory")
+    parser.add_argument("--references", action="store_true", help="compare with tests/data/references too")
+    parser.add_argument("--against", type=Path, default=None, help="another machine's measurement JSON")
     parser.add_argument("--worker", type=Path, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     variants = [v for v in args.variants.split(",") if v]
@@ -171,6 +236,11 @@ def main(argv: list[str] | None = None) -> int:
     unknown = [s for s in setups if s not in SETUPS]
     if unknown or len(setups) < 2:
         parser.error(f"--setups: at least two of {sorted(SETUPS)}, got {args.setups!r}")
+    other = None
+    if args.against is not None:
+        if not args.against.is_file():
+            parser.error(f"--against: no file {args.against}")
+        other = json.loads(args.against.read_text())
     targets = numpy_targets()
     from planners.outcome import outcome_differences
 
@@ -200,6 +270,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     if changed:
         print("different status, verdict, calls, order or pivot sources: " + "; ".join(changed))
+    extra = {}
+    if args.references:
+        extra["against_references"] = against_references(outcomes[reference])
+        print(references_table(extra["against_references"]))
+    if other is not None:
+        extra["against"] = against_measurement(outcomes, other, str(args.against))
+        print(against_table(extra["against"]))
     when = datetime.date.today().isoformat()
     path = args.json or ROOT / "benchmarks" / "results" / f"cross-machine-{when}-{commit() or 'unknown'}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -225,6 +302,7 @@ def main(argv: list[str] | None = None) -> int:
             }
             for setup in setups
         },
+        **extra,
     }
     path.write_text(json.dumps(result, indent=1))
     print(f"written {path}")
