@@ -22,7 +22,9 @@ solved by IPOPT, with check-and-add over every item.
 Departure from a hand-written interior-point method: IPOPT with MUMPS *is* a primal-dual interior
 point method with inertia correction on a sparse symmetric indefinite LDL' factorization; the
 lifted NLP is written as a CasADi ``MX`` graph of a few sparse products, so building it costs
-little at any item count. When IPOPT fails, or the solution is not certified or its scaled KKT
+little at any item count. A hand-written interior point with QDLDL was prototyped against it: its
+factorizations are 4-7x cheaper, but it needs more iterations than IPOPT (docs/performance.md, "What
+limits it"), so IPOPT stays. When IPOPT fails, or the solution is not certified or its scaled KKT
 residual is above ``kkt_tol``, the plain SCP runs from the guess instead (the record says so).
 """
 
