@@ -50,7 +50,7 @@ def main() -> None:
     add_mechanism_flags(parser.add_argument_group("mechanism options (default: the planner's)"))
     args = parser.parse_args()
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
-    problem = scenarios.get(args.scenario, **({"n_agents": args.agents} if args.agents else {}))
+    problem = scenarios.get(args.scenario, **({} if args.agents is None else {"n_agents": args.agents}))
     options = mechanism_options(args)
     result = {"scenario": args.scenario, "n_agents": problem.n_agents, "options": options}
     for variant in ("P4", "P6"):

@@ -463,7 +463,12 @@ def as_report_multipliers(multipliers, n_agents: int) -> np.ndarray:
     if not np.all(np.isfinite(lam)):
         raise ValidationError("multipliers", "contains NaN or infinite values")
     if np.any(lam <= 0):
-        raise ValidationError("multipliers", f"must be positive, got {lam[lam <= 0].tolist()}")
+        bad = np.flatnonzero(np.any(lam <= 0, axis=1))
+        values = ", ".join(
+            f"agent {i}: {lam[i, 0]:g}" if lam[i, 0] == lam[i, 1] else f"agent {i}: ({lam[i, 0]:g}, {lam[i, 1]:g})"
+            for i in bad
+        )
+        raise ValidationError("multipliers", f"must be positive, got {values} (0-based)")
     return lam
 
 

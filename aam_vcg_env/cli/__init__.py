@@ -52,7 +52,11 @@ def parse_multipliers(text: str) -> list:
 
 
 def _run(args: argparse.Namespace) -> int:
-    problem = scenarios.get(args.scenario, **({"n_agents": args.agents} if args.agents else {}))
+    problem = scenarios.get(args.scenario, **({} if args.agents is None else {"n_agents": args.agents}))
+    if args.corridor_agent is not None and not 0 <= args.corridor_agent < problem.n_agents:
+        raise planners.ValidationError(
+            "corridor_agent", f"must be a 0-based agent index below {problem.n_agents}, got {args.corridor_agent}"
+        )
     if args.multipliers is None:
         multipliers = scenarios.nominal_multipliers(problem.n_agents)
     else:
@@ -113,7 +117,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="run the mechanism once and print the per-agent table")
     run.add_argument("--scenario", default="paper-nominal", help="scenario name or .json/.yaml file")
-    run.add_argument("--agents", type=int, default=None, help="number of agents (paper-scaling, paper-montecarlo)")
+    run.add_argument(
+        "--agents", type=int, default=None, help="number of agents (paper-scaling, paper-montecarlo, compact)"
+    )
     run.add_argument("--variant", default="P4", choices=planners.VARIANTS)
     run.add_argument("--multipliers", default=None, help="report multipliers, e.g. 1,1,100 (default: the paper's)")
     add_mechanism_flags(run.add_argument_group("mechanism options"))

@@ -103,7 +103,8 @@ def scenario_spec(name: str, n_agents: int | None = None) -> dict[str, Any]:
         if n_agents is not None:
             spec["n_agents"] = int(n_agents)
         return spec
-    problem = scenarios.get(name)  # a file (or a ValidationError naming the scenario)
+    # a file (or a ValidationError naming the scenario, or n_agents, which a file fixes)
+    problem = scenarios.get(name, **({} if n_agents is None else {"n_agents": n_agents}))
     return {"name": problem.name, "problem": planners.problem_to_dict(problem)}
 
 

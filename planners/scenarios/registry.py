@@ -9,6 +9,7 @@ returns its problem: the environment's generators, the studies and the tests all
 
 from __future__ import annotations
 
+import inspect
 from pathlib import Path
 from typing import Any
 
@@ -124,8 +125,20 @@ def make(name: str | Path, **kwargs) -> Scenario:
         clash = sorted(set(fixed) & set(kwargs))
         if clash:
             raise ValidationError(clash[0], f"{name!r} already fixes {clash[0]}")
+        accepted = set(inspect.signature(REGISTRY[key]).parameters)
+        unknown = sorted(set(kwargs) - accepted)
+        if unknown:
+            takes = (
+                f"takes only {', '.join(sorted(accepted))}"
+                if accepted
+                else "fixes its own agents and takes no arguments"
+            )
+            family = " (paper-scaling is its N-agent family)" if key == "paper-nominal" else ""
+            raise ValidationError(unknown[0], f"scenario {key!r} {takes}, got {unknown[0]}{family}")
         return REGISTRY[key](**fixed, **kwargs)
     if is_scenario_file(name):
+        if kwargs:
+            raise ValidationError(sorted(kwargs)[0], f"a scenario file fixes its own problem, got {sorted(kwargs)}")
         return FixedScenario(load(name))
     raise ValidationError(
         "scenario", f"unknown scenario {str(name)!r} (known: {', '.join(REGISTRY)}, or a .json/.yaml file)"

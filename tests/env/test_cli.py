@@ -147,6 +147,22 @@ def test_bad_scenario_exit_2(capsys):
     assert_one_line_error(capsys.readouterr().err, "scenario")
 
 
+@pytest.mark.parametrize(
+    "flags, field",
+    [
+        (["--scenario", "paper-scaling", "--agents", "0"], "n_agents"),
+        (["--scenario", "paper-nominal", "--agents", "4"], "n_agents"),
+        (["--scenario", "compact", "--corridor-agent", "2"], "corridor_agent"),
+        (["--scenario", "compact", "--corridor-agent", "-1"], "corridor_agent"),
+    ],
+)
+def test_bad_agent_flags_exit_2_before_any_run(tmp_path, capsys, flags, field):
+    json_path = tmp_path / "o.json"
+    assert cli.main(["run", *flags, "--json", str(json_path), "--plots", str(tmp_path / "plots")]) == 2
+    assert_one_line_error(capsys.readouterr().err, field)
+    assert not json_path.exists() and not (tmp_path / "plots").exists()
+
+
 def test_invalid_scenario_file_names_field(tmp_path, capsys):
     from aam_vcg_env import scenarios
 

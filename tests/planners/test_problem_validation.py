@@ -266,6 +266,12 @@ def test_bad_multipliers(multipliers):
     assert_field(excinfo, "multipliers")
 
 
+def test_non_positive_multiplier_names_the_agent():
+    with pytest.raises(planners.ValidationError) as excinfo:
+        planners.run(scenarios.get("paper-nominal"), [(1.0, 1.0), (-2.0, -2.0), (3.0, 0.0)], "P4")
+    assert excinfo.value.reason == "must be positive, got agent 1: -2, agent 2: (3, 0) (0-based)"
+
+
 def test_unknown_variant():
     with pytest.raises(planners.ValidationError) as excinfo:
         planners.run(scenarios.get("paper-nominal"), [1, 1, 1], "P7")

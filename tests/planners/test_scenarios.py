@@ -234,5 +234,29 @@ def test_invalid_scenario_file_names_the_field(tmp_path):
     assert excinfo.value.field == "agents[1].goal"
 
 
+@pytest.mark.parametrize(
+    "name, kwargs, field",
+    [
+        ("paper-nominal", {"n_agents": 4}, "n_agents"),
+        ("paper-scaling", {"seed": 1}, "seed"),
+        ("compact", {"horizon": 9}, "horizon"),
+    ],
+)
+def test_argument_a_scenario_does_not_take_is_a_clear_error(name, kwargs, field):
+    """``paper-nominal`` fixes its three agents: ``n_agents=4`` is an error naming the field, not a TypeError."""
+    with pytest.raises(planners.ValidationError) as excinfo:
+        scenarios.get(name, **kwargs)
+    assert excinfo.value.field == field and name in excinfo.value.reason
+
+
+def test_a_scenario_file_takes_no_arguments(tmp_path):
+    path = tmp_path / "s.json"
+    scenarios.save(scenarios.get("compact"), path)
+    assert scenarios.get(path).n_agents == 2
+    with pytest.raises(planners.ValidationError) as excinfo:
+        scenarios.get(path, n_agents=3)
+    assert excinfo.value.field == "n_agents"
+
+
 def test_names_lists_the_registry():
     assert set(scenarios.names()) >= {"paper-nominal", "paper-montecarlo", "paper-scaling", "compact"}
