@@ -265,7 +265,8 @@ def save_outcome_figures(
     ``agent`` is the 0-based index whose corridor is drawn; by default the agent with the largest
     report multiplier (the misreporter; agent 2 in the paper's nominal case, the paper's "agent 3"). The corridor and
     mixing figures are skipped when the outcome has no corridors (P2, or a run that failed before
-    them). Creates ``directory``; returns the paths written.
+    them), the mixing figure also when there is no pair (a single agent). Creates ``directory``;
+    returns the paths written.
     """
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
@@ -276,7 +277,7 @@ def save_outcome_figures(
     has_corridors = outcome.allocation.halfspaces is not None and outcome.allocation.mixing is not None
     if has_corridors and display_states(outcome) is not None:
         figures.append((f"corridor_agent{agent}.png", lambda o: plot_corridor(o, agent)))
-    if has_corridors:
+    if has_corridors and outcome.n_agents > 1:
         figures.append(("mixing.png", plot_mixing))
     written = []
     for name, plot in figures:

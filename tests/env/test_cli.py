@@ -66,6 +66,19 @@ def test_run_compact_writes_json_and_figures(tmp_path, capsys):
     assert "safe                   True (checked at the samples and between them)" in out
 
 
+def test_run_one_agent_writes_figures_without_the_mixing_one(tmp_path, capsys):
+    """One aircraft has a corridor but no pair: the run and its figures, no mixing figure (was a traceback)."""
+    plots = tmp_path / "plots"
+    code = cli.main(
+        ["run", "--scenario", "compact", "--agents", "1", "--json", str(tmp_path / "o.json"), "--plots", str(plots)]
+    )
+    assert code == 0, capsys.readouterr().out
+    assert sorted(p.name for p in plots.iterdir()) == ["corridor_agent0.png", "trajectories.png"]
+    for name in ("corridor_agent0.png", "trajectories.png"):
+        assert_png(plots / name)
+
+
+@pytest.mark.parametrize("command", ["run", "sweep", "montecarlo", "probe"])
 @pytest.mark.parametrize(
     ("flags", "expected"),
     [
@@ -75,7 +88,6 @@ def test_run_compact_writes_json_and_figures(tmp_path, capsys):
         (["--sampled-safety"], {"inter_sample_safety": False}),
     ],
 )
-@pytest.mark.parametrize("command", ["run", "sweep", "montecarlo", "probe"])
 def test_safety_flags_reach_the_options(command, flags, expected):
     """``--no-inter-sample-safety`` (or ``--sampled-safety``) asks for the paper's sampled-only safety
     in every command with mechanism flags; no flag leaves the default (inter-sample safety)."""
