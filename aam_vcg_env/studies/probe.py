@@ -40,7 +40,7 @@ from aam_vcg_env.studies.common import Study, StudyResult, StudySettings
 from aam_vcg_env.studies.executors import default_workers
 from aam_vcg_env.studies.exploitability import gains_table, nash_conv_table, resolve_profile
 from aam_vcg_env.studies.outputs import console_table, save_summary, write_table
-from aam_vcg_env.studies.search import BestResponseResult, search_best_response
+from aam_vcg_env.studies.search import BestResponseResult, check_search_settings, search_best_response
 from aam_vcg_env.studies.tasks import MONTECARLO, Task, build_problem, scenario_spec
 from aam_vcg_env.studies.tidy import tidy_table
 from planners.options import check_variant
@@ -90,11 +90,7 @@ def run_probe(
     :func:`aam_vcg_env.studies.exploitability.resolve_profile`; truthful by default)."""
     for v in variants:
         check_variant(v, "variants")
-    lo, hi = (float(v) for v in multiplier_range)
-    if not (0 < lo <= 1.0 <= hi):
-        raise planners.ValidationError("range", f"need 0 < lambda_min <= 1 <= lambda_max, got {multiplier_range}")
-    if grid_size < 2:
-        raise planners.ValidationError("grid", f"must be >= 2, got {grid_size}")
+    lo, hi = check_search_settings(multiplier_range, grid_size, refine_tol, max_refine_evals, pay_tol)
     if n_scenarios < 1:
         raise planners.ValidationError("scenarios", f"must be >= 1, got {n_scenarios}")
     spec = scenario_spec(scenario, n_agents)

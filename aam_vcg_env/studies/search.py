@@ -15,6 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import minimize_scalar
 
+import planners
+
 
 @dataclass(frozen=True)
 class BestResponseResult:
@@ -33,6 +35,26 @@ class BestResponseResult:
         return max(0.0, self.utility - self.truthful_utility)
 
 
+def check_search_settings(
+    multiplier_range, grid_size: int, refine_tol: float, max_refine_evals: int, pay_tol: float = 0.0
+) -> tuple[float, float]:
+    """``(lambda_min, lambda_max)`` after checking the search's settings (a ValidationError naming the
+    command-line field): ``0 < lambda_min <= 1 <= lambda_max``, ``grid >= 2``, ``refine_tol > 0`` (in
+    ``log10 lambda``), ``refine_evals >= 0`` and ``pay_tol >= 0`` (a misreport pays above it)."""
+    lo, hi = (float(v) for v in multiplier_range)
+    if not (0 < lo <= 1.0 <= hi and np.isfinite(hi)):
+        raise planners.ValidationError("range", f"need 0 < lambda_min <= 1 <= lambda_max, got {multiplier_range}")
+    if grid_size < 2:
+        raise planners.ValidationError("grid", f"must be >= 2, got {grid_size}")
+    if not (np.isfinite(refine_tol) and refine_tol > 0):
+        raise planners.ValidationError("refine_tol", f"must be > 0 (in log10 lambda), got {refine_tol}")
+    if max_refine_evals < 0:
+        raise planners.ValidationError("refine_evals", f"must be >= 0, got {max_refine_evals}")
+    if not (np.isfinite(pay_tol) and pay_tol >= 0):
+        raise planners.ValidationError("pay_tol", f"must be >= 0, got {pay_tol}")
+    return lo, hi
+
+
 def search_best_response(
     utility_of: Callable[[float], float],
     multiplier_range: tuple[float, float] = (0.01, 100.0),
@@ -47,8 +69,7 @@ def search_best_response(
     ``refine_tol`` is the tolerance in ``log10 lambda``. The truthful point ``lambda = 1`` is
     always evaluated (and on the grid when the range's log-midpoint is 1).
     """
-    if grid_size < 2:
-        raise ValueError(f"grid_size must be >= 2, got {grid_size}")
+    check_search_settings(multiplier_range, grid_size, refine_tol, max_refine_evals)
     lo, hi = (float(np.log10(v)) for v in multiplier_range)
     evaluated: dict[float, float] = {}
 

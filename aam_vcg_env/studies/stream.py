@@ -45,7 +45,7 @@ import planners
 from aam_vcg_env.studies.common import Study, StudyResult, StudySettings
 from aam_vcg_env.studies.executors import default_workers
 from aam_vcg_env.studies.outputs import console_table, save_summary, write_table
-from aam_vcg_env.studies.search import search_best_response
+from aam_vcg_env.studies.search import check_search_settings, search_best_response
 from aam_vcg_env.studies.stream_task import NUMBERS, StreamTask, build_stream, stream_spec
 from aam_vcg_env.studies.tasks import ERROR_STATUS, Task
 from planners.options import check_variant
@@ -99,9 +99,9 @@ def run_stream_study(
 ) -> StudyResult:
     """Run (or resume) the stream study (module docstring); tables ``summary``, ``aircraft``, ``rounds``."""
     variants = [check_variant(v, "variants") for v in variants]
-    lo, hi = (float(v) for v in multiplier_range)
-    if not (0 < lo <= 1.0 <= hi):
-        raise planners.ValidationError("range", f"need 0 < lambda_min <= 1 <= lambda_max, got {multiplier_range}")
+    lo, hi = check_search_settings(multiplier_range, grid_size, refine_tol, max_refine_evals, pay_tol)
+    if batch_limit < 0:
+        raise planners.ValidationError("batch_limit", f"must be >= 0 (0: no batch), got {batch_limit}")
     if not (np.isfinite(misreport) and misreport > 0):
         raise planners.ValidationError("misreport", f"must be a positive number, got {misreport!r}")
     spec = stream_spec(stream, **dict(stream_options or {}))

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import aam_vcg_env
+import planners
 from aam_vcg_env.actions import ActionCodec
 from agents import BestResponse, Constant, RandomMultiplier, ReportPolicy, SB3Policy, Truthful, search_best_response
 
@@ -176,9 +177,19 @@ def test_search_refines_an_off_grid_maximum_beyond_the_grid():
     assert fine.utility > coarse.utility and fine.regret == pytest.approx(1.69, abs=1e-6)
 
 
-def test_search_refuses_a_grid_of_one_point():
-    with pytest.raises(ValueError, match="grid_size"):
-        search_best_response(lambda lam: 0.0, grid_size=1)
+@pytest.mark.parametrize(
+    "settings, field",
+    [
+        ({"grid_size": 1}, "grid"),
+        ({"refine_tol": 0.0}, "refine_tol"),
+        ({"max_refine_evals": -1}, "refine_evals"),
+        ({"multiplier_range": (2.0, 100.0)}, "range"),
+    ],
+)
+def test_search_refuses_bad_settings_naming_the_field(settings, field):
+    with pytest.raises(planners.ValidationError) as excinfo:
+        search_best_response(lambda lam: 0.0, **settings)
+    assert excinfo.value.field == field
 
 
 def test_search_returns_exactly_the_multipliers_it_evaluated():

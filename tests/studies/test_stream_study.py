@@ -89,6 +89,29 @@ def test_stream_run_writes_the_stream_json_figure_and_gif(tmp_path):
     assert Image.open(paths["png"]).size[0] > 500
 
 
+@pytest.mark.parametrize(
+    "command, flags, field",
+    [
+        ("stream", ["--grid", "1"], "grid"),
+        ("stream", ["--refine-evals", "-1"], "refine_evals"),
+        ("stream", ["--refine-tol", "0"], "refine_tol"),
+        ("stream", ["--pay-tol", "-1"], "pay_tol"),
+        ("stream", ["--batch-limit", "-1"], "batch_limit"),
+        ("probe", ["--refine-evals", "-1"], "refine_evals"),
+        ("probe", ["--refine-tol", "0"], "refine_tol"),
+        ("probe", ["--pay-tol", "-1"], "pay_tol"),
+    ],
+)
+def test_bad_search_settings_exit_2_before_any_task(tmp_path, capsys, command, flags, field):
+    """The best-response studies check their search settings up front (they ran, silently, before)."""
+    scenario = ["--stream", "compact-stream", "--aircraft", "2"] if command == "stream" else ["--scenario", "compact"]
+    out = tmp_path / "out"
+    assert cli.main([command, *scenario, *flags, "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [err[0]] and err[0].startswith(f"aam-vcg: error: {field}:")
+    assert not out.exists()  # nothing written
+
+
 def test_bad_stream_flags_end_with_one_line(capsys):
     assert cli.main(["stream-run", "--stream", "compact-stream", "--period", "0.25", "--every", "2"]) == 2
     assert cli.main(["stream-run", "--stream", "nowhere.yaml"]) == 2
