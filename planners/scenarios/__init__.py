@@ -28,6 +28,7 @@ from planners.scenarios.paper import (
     paper_scaling,
     sample,
     sample_misreporter,
+    seeded_rng,
 )
 from planners.scenarios.registry import (
     REGISTRY,
@@ -81,6 +82,7 @@ __all__ = [
     "load",
     "make",
     "montecarlo_case",
+    "seeded_rng",
     "names",
     "nominal_multipliers",
     "paper_nominal",

@@ -19,7 +19,7 @@ from planners.errors import ValidationError
 from planners.problem import Problem
 from planners.scenarios.compact import compact
 from planners.scenarios.files import is_scenario_file, load
-from planners.scenarios.paper import paper_nominal, paper_scaling, sample
+from planners.scenarios.paper import paper_nominal, paper_scaling, sample, seeded_rng
 
 
 class Scenario:
@@ -78,7 +78,7 @@ class PaperMonteCarlo(Scenario):
     def __init__(self, seed: int = 0, n_agents: int = 3) -> None:
         self.seed = seed
         self.n_agents = n_agents
-        self._template = sample(np.random.default_rng(seed), n_agents=n_agents)
+        self._template = sample(seeded_rng(seed), n_agents=n_agents)
 
     def make_world(self) -> Problem:
         return self._template

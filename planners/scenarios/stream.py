@@ -30,7 +30,15 @@ import numpy as np
 from planners.errors import ValidationError, finite_number
 from planners.problem import Obstacle
 from planners.scenarios.files import SUFFIXES, read_mapping, write_data_file
-from planners.scenarios.paper import MONTECARLO_RANGES, NOMINAL_Q, NOMINAL_R, PAPER_DYNAMICS, PAPER_RADIUS, TUNNEL
+from planners.scenarios.paper import (
+    MONTECARLO_RANGES,
+    NOMINAL_Q,
+    NOMINAL_R,
+    PAPER_DYNAMICS,
+    PAPER_RADIUS,
+    TUNNEL,
+    seeded_rng,
+)
 from planners.streams.data import Arrival, Stream, stream_from_dict, stream_to_dict
 
 #: the ranges of ``paper-stream``: the Monte Carlo sampler's, and the least distance (m) between the
@@ -125,7 +133,7 @@ def paper_stream(
 ) -> Stream:
     """``paper-stream``: Poisson arrivals through the paper's tunnel (module docstring)."""
     return draw_stream(
-        np.random.default_rng(seed), rate=rate, duration=duration, n_aircraft=n_aircraft, ranges=PAPER_STREAM_RANGES,
+        seeded_rng(seed), rate=rate, duration=duration, n_aircraft=n_aircraft, ranges=PAPER_STREAM_RANGES,
         flight_time=(18.0, 22.0), obstacles=TUNNEL, name="paper-stream", distinct=_flag(distinct),
     )  # fmt: skip
 
@@ -135,7 +143,7 @@ def compact_stream(
 ) -> Stream:
     """``compact-stream``: the same on the compact scenario's short approach (module docstring)."""
     return draw_stream(
-        np.random.default_rng(seed), rate=rate, duration=duration, n_aircraft=n_aircraft, ranges=COMPACT_RANGES,
+        seeded_rng(seed), rate=rate, duration=duration, n_aircraft=n_aircraft, ranges=COMPACT_RANGES,
         flight_time=(3.0, 4.0), obstacles=COMPACT_WALLS, name="compact-stream", distinct=_flag(distinct),
     )  # fmt: skip
 

@@ -258,5 +258,18 @@ def test_a_scenario_file_takes_no_arguments(tmp_path):
     assert excinfo.value.field == "n_agents"
 
 
+@pytest.mark.parametrize("seed", [-1, 1.5, True, "0"])
+def test_a_bad_seed_is_a_clear_error(seed):
+    """numpy's own error for ``default_rng(-1)`` names no field; every seeded scenario names ``seed``."""
+    for make in (
+        lambda: scenarios.montecarlo_case(seed),
+        lambda: scenarios.get("paper-montecarlo", seed=seed),
+        lambda: scenarios.get_stream("compact-stream", seed=seed),
+    ):
+        with pytest.raises(planners.ValidationError) as excinfo:
+            make()
+        assert excinfo.value.field == "seed"
+
+
 def test_names_lists_the_registry():
     assert set(scenarios.names()) >= {"paper-nominal", "paper-montecarlo", "paper-scaling", "compact"}

@@ -100,11 +100,21 @@ def test_stream_run_writes_the_stream_json_figure_and_gif(tmp_path):
         ("probe", ["--refine-evals", "-1"], "refine_evals"),
         ("probe", ["--refine-tol", "0"], "refine_tol"),
         ("probe", ["--pay-tol", "-1"], "pay_tol"),
+        ("stream", ["--seed", "-1"], "seed"),
+        ("probe", ["--seed", "-1"], "seed"),
+        ("montecarlo", ["--seed", "-1"], "seed"),
+        ("sweep", ["--seed", "-1"], "seed"),
     ],
 )
 def test_bad_search_settings_exit_2_before_any_task(tmp_path, capsys, command, flags, field):
-    """The best-response studies check their search settings up front (they ran, silently, before)."""
-    scenario = ["--stream", "compact-stream", "--aircraft", "2"] if command == "stream" else ["--scenario", "compact"]
+    """The studies check their settings and seeds up front (they ran silently, or ended in numpy's
+    error, before)."""
+    scenario = {
+        "stream": ["--stream", "compact-stream", "--aircraft", "2"],
+        "probe": ["--scenario", "paper-montecarlo", "--scenarios", "1"],
+        "montecarlo": ["--runs", "1"],
+        "sweep": ["--scenario", "paper-montecarlo"],
+    }[command]
     out = tmp_path / "out"
     assert cli.main([command, *scenario, *flags, "--out", str(out), "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
