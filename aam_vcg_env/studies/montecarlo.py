@@ -218,7 +218,7 @@ def run_montecarlo(
     """Run (or resume) the Monte Carlo study; tables ``montecarlo``, ``runs``, ``social_valuation``, ``gain``."""
     if runs < 1:
         raise planners.ValidationError("runs", f"must be >= 1, got {runs}")
-    scenarios.seeded_rng(seed)  # run r draws from seed + r: the first must be a valid seed
+    scenarios.check_seed(seed)  # run r draws from seed + r: the first must be a valid seed
     for v in variants:
         check_variant(v, "variants")
     if not (np.isfinite(misreport) and misreport > 0):

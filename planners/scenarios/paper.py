@@ -129,12 +129,17 @@ def sample_misreporter(rng: np.random.Generator, n_agents: int = 3) -> int:
     return int(rng.integers(n_agents))
 
 
-def seeded_rng(seed) -> np.random.Generator:
-    """``default_rng(seed)`` for a scenario seed, an integer >= 0 (a ValidationError naming ``seed``
-    otherwise, where numpy's own error names no field)."""
+def check_seed(seed) -> int:
+    """A scenario seed, an integer >= 0 (a ValidationError naming ``seed`` otherwise, where numpy's
+    own error names no field)."""
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValidationError("seed", f"must be an integer >= 0, got {seed!r}")
-    return np.random.default_rng(int(seed))
+    return int(seed)
+
+
+def seeded_rng(seed) -> np.random.Generator:
+    """``default_rng(seed)`` for a scenario seed (:func:`check_seed`)."""
+    return np.random.default_rng(check_seed(seed))
 
 
 def montecarlo_case(seed: int, n_agents: int = 3) -> tuple[Problem, int]:

@@ -78,7 +78,6 @@ def test_run_one_agent_writes_figures_without_the_mixing_one(tmp_path, capsys):
         assert_png(plots / name)
 
 
-@pytest.mark.parametrize("command", ["run", "sweep", "montecarlo", "probe"])
 @pytest.mark.parametrize(
     ("flags", "expected"),
     [
@@ -88,6 +87,7 @@ def test_run_one_agent_writes_figures_without_the_mixing_one(tmp_path, capsys):
         (["--sampled-safety"], {"inter_sample_safety": False}),
     ],
 )
+@pytest.mark.parametrize("command", ["run", "sweep", "montecarlo", "probe"])
 def test_safety_flags_reach_the_options(command, flags, expected):
     """``--no-inter-sample-safety`` (or ``--sampled-safety``) asks for the paper's sampled-only safety
     in every command with mechanism flags; no flag leaves the default (inter-sample safety)."""
