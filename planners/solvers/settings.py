@@ -210,7 +210,9 @@ class LiftedSettings:
     complementarity tolerances relative to the largest cost gradient;
     ``kkt_tol``: the scaled KKT residual (:func:`planners.stage1.lifted.kkt_residual`) a solution must
     reach; ``max_iterations``: IPOPT's iteration limit per solve; ``coarse_trust_region`` (m): the
-    coarse phase's :attr:`SCPSettings.coarse_trust_region`.
+    coarse phase's :attr:`SCPSettings.coarse_trust_region`; ``polish``: after a certified solve, IPOPT
+    once more from its point with fresh multipliers (those of the SCP's fine QP there), kept when it
+    ends certified and lower (:mod:`planners.stage1.fine`, step 5).
     """
 
     screen_margin: float = 1.0
@@ -221,6 +223,7 @@ class LiftedSettings:
     kkt_tol: float = 1e-6
     max_iterations: int = 1000
     coarse_trust_region: float = float("inf")
+    polish: bool = True
 
 
 # -- QP profiles and their retry chains -------------------------------------------------------------

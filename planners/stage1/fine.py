@@ -18,6 +18,13 @@ solved by IPOPT, with check-and-add over every item.
    IPOPT solves again from the coarse end, where they are not crossed, carrying every item so far;
    check-and-add then goes on as in step 3. A first solve from the coarse end that fails ends the
    lifted phase.
+5. The polish: IPOPT once more from the certified point, started as the reference
+   (:func:`lifted_reference`) starts, with the items and multipliers of the SCP's fine QP at that
+   point instead of IPOPT's own. Its end is kept when it is certified (every item) and lower. On the
+   degenerate contacts a residual within ``kkt_tol`` does not pin the cost: paper-scaling N = 10 with
+   the x100 report, the allocation and the problem without agent 1 end 1.1e-7 and 2.1e-7 above the
+   polished point, which a second polish lowers by no more than 1e-11 (38-43 IPOPT iterations,
+   2-5 s, against Stage 1s of 16-41 s).
 
 Departure from a hand-written interior-point method: IPOPT with MUMPS *is* a primal-dual interior
 point method with inertia correction on a sparse symmetric indefinite LDL' factorization; the
@@ -31,7 +38,7 @@ residual is above ``kkt_tol``, the plain SCP runs from the guess instead (the re
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -51,7 +58,8 @@ class FineReport:
     """What the lifted phase did: IPOPT iterations and solves, the solves that started at the coarse
     end again after a failed restart (``returns``, module docstring step 4), the items of the last
     solve, the scaled KKT residual and the least margin over every item at the end, IPOPT's last
-    status, seconds (``build`` of the IPOPT graphs, ``solve`` inside IPOPT)."""
+    status, seconds (``build`` of the IPOPT graphs, ``solve`` inside IPOPT) and ``polished``, how much
+    the kept polish (step 5) lowered the objective, relative (0 when it was not run or not kept)."""
 
     iterations: int
     solves: int
@@ -62,6 +70,7 @@ class FineReport:
     status: str
     build_seconds: float
     solve_seconds: float
+    polished: float = 0.0
 
 
 class CentralLifted:
@@ -133,6 +142,41 @@ class CentralLifted:
         certified = solution.success and report.margin >= -settings.certify_tol and kkt <= settings.kkt_tol
         return (point if certified else None), report
 
+    def polish(
+        self, problem: Problem, weights, point: LiftedPoint, report: FineReport
+    ) -> tuple[LiftedPoint, FineReport]:
+        """Step 5 of the module docstring: IPOPT from the certified ``point`` with the fine QP's items and
+        multipliers there; its end replaces ``point`` when it is certified over every item and lower."""
+        settings, rows = self.settings, self.rows
+        trajectories = TrajectorySet(*self.layout.split(point.z))
+        end = self.scp.fine_qp_at(problem, weights, trajectories, settings.screen_margin)
+        if not end.solution.solved:  # no multipliers to start from: keep the point
+            return point, report
+        required = rows.required(problem)
+        items, start = self.start(problem, end, required)
+        nlp = LiftedNLP.build(rows, problem, end.data, items, required)
+        solution = solve_lifted_ipopt(nlp, start, settings)
+        report = replace(
+            report,
+            iterations=report.iterations + solution.iterations,
+            solves=report.solves + 1,
+            build_seconds=report.build_seconds + solution.build_seconds,
+            solve_seconds=report.solve_seconds + solution.solve_seconds,
+        )
+        if not solution.success:
+            return point, report
+        polished = solution.point
+        relative = rows.relative(problem, polished.z)
+        margin = float(rows.margins(relative, rows.directions(relative), required).min())
+        kkt = kkt_residual(nlp, polished, settings)
+        before = total_cost(problem, weights, trajectories)
+        after = total_cost(problem, weights, TrajectorySet(*self.layout.split(polished.z)))
+        if margin < -settings.certify_tol or kkt > settings.kkt_tol or not after < before:
+            return point, report
+        gain = float((before - after) / max(abs(before), np.finfo(float).tiny))
+        kept = replace(report, items=len(items), kkt=kkt, margin=margin, status=solution.status, polished=gain)
+        return polished, kept
+
     def solve(self, problem: Problem, weights, guess: TrajectorySet) -> Stage1Result:
         """Stage 1 from ``guess``: coarse SCP, lifted phase; the plain SCP when the lifted phase fails."""
         started = time.perf_counter()
@@ -143,6 +187,8 @@ class CentralLifted:
         if end is None:  # the coarse phase itself failed: its result says how
             return coarse
         point, report = self.fine(problem, end.data, end)
+        if point is not None and self.settings.polish:
+            point, report = self.polish(problem, weights, point, report)
         self.last_report = report
         if point is None:
             fallback = self.scp.resume()  # the plain SCP from the guess, its coarse phase not run again
@@ -158,9 +204,10 @@ class CentralLifted:
         # the coarse phase's notes ("2 elastic QPs", ...) stay in the record (the bench counts them)
         notes = coarse.record.return_status.removeprefix("coarse_finished").strip(" ()")
         returned = f" ({report.returns} from the coarse end again)" if report.returns else ""
+        polished = f", polish lowered it {report.polished:.1e}" if report.polished else ""
         status = (
             f"converged ({coarse.record.iterations} coarse SCP iterations, {report.iterations} IPOPT iterations "
-            f"in {report.solves} solves{returned}, {report.items} items, KKT {report.kkt:.1e}"
+            f"in {report.solves} solves{returned}, {report.items} items, KKT {report.kkt:.1e}{polished}"
             f"{', ' + notes if notes else ''})"
         )
         iterations = coarse.record.iterations + report.iterations

@@ -182,3 +182,47 @@ def test_solve_stage1_dispatches_the_lifted_solver(inter_sample):
     options = planners.MechanismOptions(stage1_solver="lifted", inter_sample_safety=inter_sample)
     result = solve_stage1(problem, weights, options, planners.MechanismCache())
     assert result.record.success and "IPOPT iterations" in result.record.return_status, result.record
+
+
+def test_the_polish_lowers_the_certified_point_or_keeps_it():
+    """Step 5 of :mod:`planners.stage1.fine`: one more IPOPT solve from the certified point, kept only
+    when it is lower; the report's ``polished`` is that lowering, relative."""
+    problem, weights, shape = bench_case(3)
+    guess = TrajectorySet(*initial_guess(problem))
+    plain_solver, solver = CentralLifted(shape, LiftedSettings(polish=False)), CentralLifted(shape)
+    plain, polished = plain_solver.solve(problem, weights, guess), solver.solve(problem, weights, guess)
+    assert plain.record.return_status.startswith("converged") and polished.record.return_status.startswith("converged")
+    assert plain_solver.last_report.polished == 0.0 and "polish" not in plain.record.return_status
+    assert solver.last_report.solves == plain_solver.last_report.solves + 1
+    gain = (plain.objective - polished.objective) / abs(plain.objective)
+    assert solver.last_report.polished == pytest.approx(gain, rel=1e-6, abs=1e-15)
+    assert solver.last_report.polished >= 0.0
+    assert solver.last_report.kkt <= solver.settings.kkt_tol
+    assert certified_separation(problem, polished.trajectories.states) >= -solver.settings.certify_tol
+
+
+@pytest.mark.parametrize("ending", ["failed", "at its start"])
+def test_a_polish_that_fails_or_does_not_lower_is_dropped(monkeypatch, ending):
+    problem, weights, shape = bench_case(3)
+    guess = TrajectorySet(*initial_guess(problem))
+    plain_solver = CentralLifted(shape, LiftedSettings(polish=False))
+    plain = plain_solver.solve(problem, weights, guess)
+    polish_call = plain_solver.last_report.solves + 1
+    calls = []
+
+    def spoiled_polish(nlp, start, settings=None, options=None):
+        calls.append(1)
+        solution = solve_lifted_ipopt(nlp, start, settings, options)
+        if len(calls) < polish_call:
+            return solution
+        if ending == "failed":
+            return replace(solution, status="Maximum_Iterations_Exceeded")
+        return replace(solution, point=start)  # IPOPT "succeeded" where it started: not lower
+
+    monkeypatch.setattr(fine, "solve_lifted_ipopt", spoiled_polish)
+    solver = CentralLifted(shape)
+    result = solver.solve(problem, weights, guess)
+    assert len(calls) == polish_call
+    np.testing.assert_array_equal(result.trajectories.states, plain.trajectories.states)
+    assert result.objective == plain.objective and solver.last_report.polished == 0.0
+    assert solver.last_report.solves == polish_call and result.record.return_status.startswith("converged")
