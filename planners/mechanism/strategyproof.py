@@ -8,8 +8,10 @@
    alone: it is built once per scenario and kept in the :class:`planners.MechanismCache`. Starts
    whose reference solve fails are left out, and so are references that pass the bottleneck in
    the same order as another one (:func:`planners.stage1.passing_orders.realized_order`): of those only
-   the lowest reference objective stays, at the place of the first. Both depend on the scenario
-   alone, so the range stays report-independent, with one candidate per passing order reached.
+   the lowest reference objective stays, at the place of the first (a later one replaces it only
+   when lower by more than :data:`TWIN_TIE`, so two starts that reach the same reference point keep
+   the first on every machine). Both depend on the scenario alone, so the range stays
+   report-independent, with one candidate per passing order reached.
 2. *Allocation.* For each candidate, P5's joint convex QP over all trajectories and all ``mu``
    minimizes ``sum_i J_i(theta~_i)``; the candidate with the lowest reported social cost wins
    (ties to the earlier candidate), and every agent re-solves in the winning corridors with
@@ -74,6 +76,10 @@ from planners.status import Status
 #: a candidate whose lower bound exceeds the best reported social cost so far by more than this
 #: (relative) is not solved; far above the QP tolerance (1e-9) and the tie-break's shift (2.5e-7)
 PRUNE_MARGIN = 1e-6
+#: a reference that passes as an earlier kept one replaces it only when its objective is lower by
+#: more than this (relative): two starts that converge to the same reference point differ by rounding
+#: (3e-16 on Monte Carlo draw 3), which would otherwise pick the start by the CPU's last bits
+TWIN_TIE = 1e-9
 #: single-agent bounds kept per candidate (agent, weight direction) before the store is emptied
 _BOUNDS_KEPT = 512
 
@@ -147,7 +153,7 @@ def build_reference_range(problem: Problem, options: MechanismOptions, cache: Me
         entry = (stage1.objective, ReferenceCandidate(order, nominal, halfspaces), passed)
         if twin is None:
             candidates.append(entry)
-        elif stage1.objective < candidates[twin][0]:
+        elif stage1.objective < candidates[twin][0] - TWIN_TIE * abs(candidates[twin][0]):
             dropped.append(f"order {candidates[twin][1].order}: passes as {passed}, as order {order} does, higher")
             candidates[twin] = entry
         else:

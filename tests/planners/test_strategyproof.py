@@ -7,6 +7,8 @@ the normalized cost, so a misreport can gain at most about ``IC_RTOL = 1e-6`` of
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -15,8 +17,17 @@ from hypothesis import strategies as st
 import planners
 from planners import scenarios
 from planners.cache import MechanismCache
-from planners.mechanism.strategyproof import ReferenceRange, allocate_in_range, reference_range
+from planners.mechanism import strategyproof as strategyproof_module
+from planners.mechanism.strategyproof import (
+    TWIN_TIE,
+    ReferenceRange,
+    allocate_in_range,
+    build_reference_range,
+    reference_range,
+)
 from planners.problem import reported_weights
+from planners.stage1.initial_guess import initial_guess
+from planners.stage1.solve import solve_stage1
 
 IC_RTOL = 1e-6
 SCALAR = (0.1, 0.3, 3.0, 10.0, 100.0)
@@ -131,3 +142,32 @@ def test_no_misreport_beats_truth_on_monte_carlo_draws(seed, agent, lam):
     for outcome in (truth, lie):
         assert outcome.transfer.min() >= -IC_RTOL * abs(outcome.reported_cost.sum())
     assert lie.utility[agent] <= truth.utility[agent] + IC_RTOL * abs(truth.utility[agent])
+
+
+@pytest.mark.parametrize("shift, kept", [(0.5, (2, 1, 0)), (2.0, (0, 1, 2))])
+def test_a_later_start_reaching_the_same_reference_keeps_the_first(monkeypatch, shift, kept):
+    """On Monte Carlo draw 3 the starts of orders (2, 1, 0) and (0, 1, 2) reach the same reference
+    point (objectives 3e-16 apart), so which one the range keeps must not turn on rounding: the later
+    one, lowered by ``shift * TWIN_TIE`` here, replaces the first only when lower by more than
+    ``TWIN_TIE``."""
+    problem, _ = scenarios.montecarlo_case(3)
+    options = planners.MechanismOptions().for_variant("P6")
+    current = []
+
+    def guess(problem, order=None, **kwargs):
+        current.append(order)
+        return initial_guess(problem, order, **kwargs)
+
+    def solve(problem, weights, options, cache, start):
+        result = solve_stage1(problem, weights, options, cache, start)
+        if current[-1] == (0, 1, 2):
+            return replace(result, objective=result.objective * (1 - shift * TWIN_TIE))
+        return result
+
+    monkeypatch.setattr(strategyproof_module, "initial_guess", guess)
+    monkeypatch.setattr(strategyproof_module, "solve_stage1", solve)
+    built = build_reference_range(problem, options, MechanismCache())
+    assert (0, 1, 2) in current and (2, 1, 0) in current
+    orders = [c.order for c in built.candidates]
+    assert kept in orders and ({(2, 1, 0), (0, 1, 2)} - {kept}).isdisjoint(orders), orders
+    assert any("passes as (0, 1, 2)" in reason for reason in built.dropped), built.dropped
