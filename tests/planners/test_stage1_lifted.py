@@ -20,7 +20,7 @@ from planners.stage1 import fine
 from planners.stage1.fine import CentralLifted, lifted_reference
 from planners.stage1.initial_guess import initial_guess
 from planners.stage1.lifted import LiftedNLP, LiftedPoint, kkt_residual, solve_lifted_ipopt
-from planners.stage1.nlp import CentralShape
+from planners.stage1.nlp import CentralShape, total_cost
 from planners.stage1.scp import CentralSCP
 from planners.stage1.solve import solve_stage1
 
@@ -201,8 +201,12 @@ def test_the_polish_lowers_the_certified_point_or_keeps_it():
     assert certified_separation(problem, polished.trajectories.states) >= -solver.settings.certify_tol
 
 
-@pytest.mark.parametrize("ending", ["failed", "at its start"])
-def test_a_polish_that_fails_or_does_not_lower_is_dropped(monkeypatch, ending):
+@pytest.mark.parametrize("ending", ["failed", "uncertified", "higher"])
+def test_a_polish_that_fails_is_uncertified_or_higher_is_dropped(monkeypatch, ending):
+    """The polish's end replaces the certified point only when IPOPT succeeded, every item is
+    certified with a KKT residual within ``kkt_tol``, and its cost is lower: here the polish reports
+    failure, ends at its own start (the fine QP's multipliers, which do not balance the directions),
+    or ends at a point whose cost (made 1 higher for this test) is not lower."""
     problem, weights, shape = bench_case(3)
     guess = TrajectorySet(*initial_guess(problem))
     plain_solver = CentralLifted(shape, LiftedSettings(polish=False))
@@ -213,13 +217,19 @@ def test_a_polish_that_fails_or_does_not_lower_is_dropped(monkeypatch, ending):
     def spoiled_polish(nlp, start, settings=None, options=None):
         calls.append(1)
         solution = solve_lifted_ipopt(nlp, start, settings, options)
-        if len(calls) < polish_call:
+        if len(calls) < polish_call or ending == "higher":
             return solution
         if ending == "failed":
             return replace(solution, status="Maximum_Iterations_Exceeded")
-        return replace(solution, point=start)  # IPOPT "succeeded" where it started: not lower
+        return replace(solution, point=start)  # IPOPT "succeeded" where it started
+
+    def cost_elsewhere_higher(problem, weights, trajectories):
+        moved = not np.array_equal(trajectories.states, plain.trajectories.states)
+        return total_cost(problem, weights, trajectories) + (1.0 if moved else 0.0)
 
     monkeypatch.setattr(fine, "solve_lifted_ipopt", spoiled_polish)
+    if ending == "higher":
+        monkeypatch.setattr(fine, "total_cost", cost_elsewhere_higher)
     solver = CentralLifted(shape)
     result = solver.solve(problem, weights, guess)
     assert len(calls) == polish_call
