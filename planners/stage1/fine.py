@@ -142,6 +142,15 @@ class CentralLifted:
         certified = solution.success and report.margin >= -settings.certify_tol and kkt <= settings.kkt_tol
         return (point if certified else None), report
 
+    def restart_at(self, problem: Problem, weights, trajectories: TrajectorySet) -> tuple[LiftedNLP, LiftedPoint, bool]:
+        """The lifted NLP and its warm start at ``trajectories``: the items with margin at most
+        ``screen_margin`` there and those of the SCP's fine QP at that point, with that QP's
+        multipliers (step 2's start, at a point instead of the coarse end); and whether that QP solved."""
+        end = self.scp.fine_qp_at(problem, weights, trajectories, self.settings.screen_margin)
+        required = self.rows.required(problem)
+        items, start = self.start(problem, end, required)
+        return LiftedNLP.build(self.rows, problem, end.data, items, required), start, end.solution.solved
+
     def polish(
         self, problem: Problem, weights, point: LiftedPoint, report: FineReport
     ) -> tuple[LiftedPoint, FineReport]:
@@ -149,12 +158,10 @@ class CentralLifted:
         multipliers there; its end replaces ``point`` when it is certified over every item and lower."""
         settings, rows = self.settings, self.rows
         trajectories = TrajectorySet(*self.layout.split(point.z))
-        end = self.scp.fine_qp_at(problem, weights, trajectories, settings.screen_margin)
-        if not end.solution.solved:  # no multipliers to start from: keep the point
+        nlp, start, started = self.restart_at(problem, weights, trajectories)
+        if not started:  # no multipliers to start from: keep the point
             return point, report
         required = rows.required(problem)
-        items, start = self.start(problem, end, required)
-        nlp = LiftedNLP.build(rows, problem, end.data, items, required)
         solution = solve_lifted_ipopt(nlp, start, settings)
         report = replace(
             report,
@@ -174,7 +181,7 @@ class CentralLifted:
         if margin < -settings.certify_tol or kkt > settings.kkt_tol or not after < before:
             return point, report
         gain = float((before - after) / max(abs(before), np.finfo(float).tiny))
-        kept = replace(report, items=len(items), kkt=kkt, margin=margin, status=solution.status, polished=gain)
+        kept = replace(report, items=nlp.n_items, kkt=kkt, margin=margin, status=solution.status, polished=gain)
         return polished, kept
 
     def solve(self, problem: Problem, weights, guess: TrajectorySet) -> Stage1Result:
@@ -232,10 +239,7 @@ def lifted_reference(
     Returns the objective ``sum_i J_i`` at IPOPT's end point and IPOPT's solution."""
     settings = settings or LiftedSettings()
     lifted = CentralLifted(shape, settings)
-    end = lifted.scp.fine_qp_at(problem, weights, trajectories, settings.screen_margin)
-    required = lifted.rows.required(problem)
-    items, start = lifted.start(problem, end, required)
-    nlp = LiftedNLP.build(lifted.rows, problem, end.data, items, required)
+    nlp, start, _ = lifted.restart_at(problem, weights, trajectories)
     solution = solve_lifted_ipopt(nlp, start, settings, options)
     end_point = TrajectorySet(*lifted.layout.split(solution.point.z))
     return float(total_cost(problem, weights, end_point)), solution
