@@ -212,7 +212,14 @@ class LiftedSettings:
     reach; ``max_iterations``: IPOPT's iteration limit per solve; ``coarse_trust_region`` (m): the
     coarse phase's :attr:`SCPSettings.coarse_trust_region`; ``polish``: after a certified solve, IPOPT
     once more from its point with fresh multipliers (those of the SCP's fine QP there), kept when it
-    ends certified and lower (:mod:`planners.stage1.fine`, step 5).
+    ends certified and lower (:mod:`planners.stage1.fine`, step 5); ``stall_window`` (iterations)
+    and ``stall_tol``: a solve whose objective moved by at most ``stall_tol`` relative over the last
+    ``stall_window`` IPOPT iterations, its constraints held within ``certify_tol``, is stopped and
+    restarted from its point with fresh multipliers (step 3b; ``stall_window=0``: never).
+    Measured on the first lifted solves of paper-scaling N = 5 and 10 with the x100 report
+    (2026-12-24): windows of 5 to 25 and tolerances of 1e-9 and 1e-10 stop the one solve in a
+    singular tail (N = 5 without agent 0, at iterations 100 to 461 of 724, 6.9e-9 to 5.8e-10 above
+    its end; 10 and 1e-9: at 102) and none of the other 16.
     """
 
     screen_margin: float = 1.0
@@ -224,6 +231,8 @@ class LiftedSettings:
     max_iterations: int = 1000
     coarse_trust_region: float = float("inf")
     polish: bool = True
+    stall_window: int = 10
+    stall_tol: float = 1e-9
 
 
 # -- QP profiles and their retry chains -------------------------------------------------------------

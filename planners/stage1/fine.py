@@ -13,6 +13,14 @@ solved by IPOPT, with check-and-add over every item.
    and IPOPT restarts from the solution (the new items at zero multipliers). An item outside ``S``
    with a positive margin is certified by that direction with zero multipliers, so the last
    solution is a KKT point of the lifted NLP over *all* items.
+3b. A solve whose objective has stopped moving (``stall_window`` IPOPT iterations within
+   ``stall_tol`` relative, its rows, norms and dynamics held) is stopped there and restarted from
+   its point as the polish starts (step 5: the items and multipliers of the SCP's fine QP at that
+   point), carrying its items. On a contact carried by the two intervals that share its sample
+   point the limit KKT matrix is singular, and IPOPT's dual infeasibility then falls linearly while
+   the point no longer moves: on paper-scaling N = 5 without agent 0 (x100 report) the first
+   solve stops at iteration 101 of what were 724, and the lifted phase ends after 208 IPOPT
+   iterations in all instead of 914, 3.4e-12 (relative) from where it ended before.
 4. When a restart fails (the items it added were crossed at the earlier solution, and IPOPT cannot
    uncross them from there: paper-scaling N = 10 without agent 6 reports the problem infeasible),
    IPOPT solves again from the coarse end, where they are not crossed, carrying every item so far;
@@ -58,8 +66,9 @@ class FineReport:
     """What the lifted phase did: IPOPT iterations and solves, the solves that started at the coarse
     end again after a failed restart (``returns``, module docstring step 4), the items of the last
     solve, the scaled KKT residual and the least margin over every item at the end, IPOPT's last
-    status, seconds (``build`` of the IPOPT graphs, ``solve`` inside IPOPT) and ``polished``, how much
-    the kept polish (step 5) lowered the objective, relative (0 when it was not run or not kept)."""
+    status, seconds (``build`` of the IPOPT graphs, ``solve`` inside IPOPT), ``polished``, how much
+    the kept polish (step 5) lowered the objective, relative (0 when it was not run or not kept), and
+    ``stalls``, the solves stopped where their objective had stopped moving (step 3b)."""
 
     iterations: int
     solves: int
@@ -71,6 +80,7 @@ class FineReport:
     build_seconds: float
     solve_seconds: float
     polished: float = 0.0
+    stalls: int = 0
 
 
 class CentralLifted:
@@ -104,22 +114,31 @@ class CentralLifted:
         y = None if end.solution.equality_duals is None else -end.solution.equality_duals
         return items, LiftedPoint(end.z, n, lam, sigma, y)
 
-    def fine(self, problem: Problem, data: dict, end: CoarseEnd) -> tuple[LiftedPoint | None, FineReport]:
-        """The lifted phase from the coarse end, with check-and-add between IPOPT solves."""
+    def fine(self, problem: Problem, weights, data: dict, end: CoarseEnd) -> tuple[LiftedPoint | None, FineReport]:
+        """The lifted phase from the coarse end, with check-and-add between IPOPT solves (steps 2-4)."""
         settings, rows, M = self.settings, self.rows, self.rows.rows_per_item
         required = rows.required(problem)
         items, start = self.start(problem, end, required)
-        iterations = solves = returns = 0
+        iterations = solves = returns = stalls = 0
         built = solved = 0.0
         from_coarse = True  # this solve starts at the coarse end, not at an earlier solution
         while True:
             nlp = LiftedNLP.build(rows, problem, data, items, required)
-            solution = solve_lifted_ipopt(nlp, start, settings)
+            solution = solve_lifted_ipopt(nlp, start, settings, stall=True)
             iterations, solves = iterations + solution.iterations, solves + 1
             built, solved = built + solution.build_seconds, solved + solution.solve_seconds
+            if solution.stalled and solves <= settings.max_restarts:  # step 3b
+                trajectories = TrajectorySet(*self.layout.split(solution.point.z))
+                restart, restart_start, at = self.restart_at(problem, weights, trajectories, carried=items)
+                if at.solution.solved:
+                    data, items, start = at.data, restart.items, restart_start
+                else:  # no fine QP to start from: IPOPT's own multipliers at the point
+                    start = solution.point
+                from_coarse, stalls = False, stalls + 1
+                continue
             if not solution.success and not from_coarse and solves <= settings.max_restarts:
                 items, start = self.start(problem, end, required, carried=items)  # step 4
-                from_coarse, returns = True, returns + 1
+                data, from_coarse, returns = end.data, True, returns + 1
                 continue
             from_coarse = False
             point = solution.point
@@ -138,18 +157,23 @@ class CentralLifted:
             start = LiftedPoint(point.z, n[items], lam[items], sigma[items], point.y, point.w)
         kkt = kkt_residual(nlp, point, settings) if solution.success else np.inf
         status = solution.status if solution.success else f"ipopt {solution.status}"
-        report = FineReport(iterations, solves, returns, len(items), kkt, float(margins.min()), status, built, solved)
+        report = FineReport(
+            iterations, solves, returns, len(items), kkt, float(margins.min()), status, built, solved, stalls=stalls
+        )
         certified = solution.success and report.margin >= -settings.certify_tol and kkt <= settings.kkt_tol
         return (point if certified else None), report
 
-    def restart_at(self, problem: Problem, weights, trajectories: TrajectorySet) -> tuple[LiftedNLP, LiftedPoint, bool]:
+    def restart_at(
+        self, problem: Problem, weights, trajectories: TrajectorySet, carried: np.ndarray | None = None
+    ) -> tuple[LiftedNLP, LiftedPoint, CoarseEnd]:
         """The lifted NLP and its warm start at ``trajectories``: the items with margin at most
-        ``screen_margin`` there and those of the SCP's fine QP at that point, with that QP's
-        multipliers (step 2's start, at a point instead of the coarse end); and whether that QP solved."""
+        ``screen_margin`` there, those of the SCP's fine QP at that point and those ``carried``, with
+        that QP's multipliers (step 2's start, at a point instead of the coarse end); and that QP (its
+        ``data`` and whether it solved)."""
         end = self.scp.fine_qp_at(problem, weights, trajectories, self.settings.screen_margin)
         required = self.rows.required(problem)
-        items, start = self.start(problem, end, required)
-        return LiftedNLP.build(self.rows, problem, end.data, items, required), start, end.solution.solved
+        items, start = self.start(problem, end, required, carried)
+        return LiftedNLP.build(self.rows, problem, end.data, items, required), start, end
 
     def polish(
         self, problem: Problem, weights, point: LiftedPoint, report: FineReport
@@ -158,8 +182,8 @@ class CentralLifted:
         multipliers there; its end replaces ``point`` when it is certified over every item and lower."""
         settings, rows = self.settings, self.rows
         trajectories = TrajectorySet(*self.layout.split(point.z))
-        nlp, start, started = self.restart_at(problem, weights, trajectories)
-        if not started:  # no multipliers to start from: keep the point
+        nlp, start, at = self.restart_at(problem, weights, trajectories)
+        if not at.solution.solved:  # no multipliers to start from: keep the point
             return point, report
         required = rows.required(problem)
         solution = solve_lifted_ipopt(nlp, start, settings)
@@ -193,7 +217,7 @@ class CentralLifted:
         end = self.scp.coarse_end
         if end is None:  # the coarse phase itself failed: its result says how
             return coarse
-        point, report = self.fine(problem, end.data, end)
+        point, report = self.fine(problem, weights, end.data, end)
         if point is not None and self.settings.polish:
             point, report = self.polish(problem, weights, point, report)
         self.last_report = report
@@ -211,6 +235,7 @@ class CentralLifted:
         # the coarse phase's notes ("2 elastic QPs", ...) stay in the record (the bench counts them)
         notes = coarse.record.return_status.removeprefix("coarse_finished").strip(" ()")
         returned = f" ({report.returns} from the coarse end again)" if report.returns else ""
+        returned += f" ({report.stalls} stalled)" if report.stalls else ""
         polished = f", polish lowered it {report.polished:.1e}" if report.polished else ""
         status = (
             f"converged ({coarse.record.iterations} coarse SCP iterations, {report.iterations} IPOPT iterations "

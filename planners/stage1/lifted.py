@@ -128,6 +128,50 @@ class LiftedSolution:
     def success(self) -> bool:
         return self.status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
+    @property
+    def stalled(self) -> bool:
+        """Stopped by :class:`StallStop`: the point held, its objective no longer moving."""
+        return self.status == "User_Requested_Stop"
+
+
+class StallStop(ca.Callback):
+    """IPOPT's iteration callback that stops a solve whose objective ``f`` has moved by at most
+    ``tol |f|`` over the last ``window`` iterations while ``g`` stays within ``[lbg - feasibility,
+    ubg + feasibility]``: the point has settled and only the multipliers are still converging."""
+
+    def __init__(self, nx: int, lbg: np.ndarray, ubg: np.ndarray, window: int, tol: float, feasibility: float):
+        ca.Callback.__init__(self)
+        self.nx, self.lbg, self.ubg = nx, lbg, ubg
+        self.window, self.tol, self.feasibility = window, tol, feasibility
+        self.objectives: list[float] = []
+        self.construct("lifted_stall_stop", {})
+
+    def get_n_in(self) -> int:
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i: int) -> str:
+        return "stop"
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        size = {"f": 1, "x": self.nx, "lam_x": self.nx, "g": len(self.lbg), "lam_g": len(self.lbg)}
+        return ca.Sparsity.dense(size[ca.nlpsol_out(i)]) if ca.nlpsol_out(i) in size else ca.Sparsity(0, 0)
+
+    def eval(self, arg: list) -> list:
+        f = float(arg[ca.nlpsol_out().index("f")])
+        self.objectives.append(f)
+        if len(self.objectives) <= self.window:
+            return [0]
+        g = np.asarray(arg[ca.nlpsol_out().index("g")]).ravel()
+        violation = max(float(np.max(self.lbg - g, initial=0.0)), float(np.max(g - self.ubg, initial=0.0)))
+        moved = abs(self.objectives[-1 - self.window] - f)
+        return [int(moved <= self.tol * abs(f) and violation <= self.feasibility)]
+
 
 def _dm(matrix: sp.spmatrix) -> ca.DM:
     """A sparse numpy matrix as a CasADi ``DM`` with the same pattern."""
@@ -159,7 +203,11 @@ def build_ipopt(nlp: LiftedNLP, options: dict) -> ca.Function:
 
 
 def solve_lifted_ipopt(
-    nlp: LiftedNLP, start: LiftedPoint, settings: LiftedSettings | None = None, options: dict | None = None
+    nlp: LiftedNLP,
+    start: LiftedPoint,
+    settings: LiftedSettings | None = None,
+    options: dict | None = None,
+    stall: bool = False,
 ) -> LiftedSolution:
     """IPOPT on ``nlp`` from ``start`` (its multipliers as IPOPT's warm start).
 
@@ -167,7 +215,9 @@ def solve_lifted_ipopt(
     that they are relative to the cost's scale, and its "acceptable" ones (where it stops after a run
     of iterations that do not reach the tolerances) ``settings.kkt_tol`` times it and
     ``settings.certify_tol`` (m) for the rows: IPOPT's defaults assume a cost gradient of order one.
-    ``options`` overrides any IPOPT option (a cold reference start)."""
+    ``options`` overrides any IPOPT option (a cold reference start). With ``stall`` (and
+    ``settings.stall_window > 0``) a :class:`StallStop` ends the solve where its point has settled
+    (the status ``User_Requested_Stop``, :attr:`LiftedSolution.stalled`)."""
     settings = settings or LiftedSettings()
     K, M, nz, m_dyn = nlp.n_items, nlp.points_per_item, len(nlp.q), nlp.D.shape[0]
     scale = max(float(np.max(np.abs(nlp.gradient(start.z)))), _TINY)
@@ -183,11 +233,14 @@ def solve_lifted_ipopt(
         "ipopt.max_iter": settings.max_iterations,
         **(options or {}),
     }
+    lbg = np.concatenate([np.zeros(m_dyn), np.zeros(K * M), np.full(K, -np.inf)])
+    ubg = np.concatenate([np.zeros(m_dyn), np.full(K * M, np.inf), np.ones(K)])
+    if stall and settings.stall_window > 0:
+        stop = StallStop(nz + 2 * K, lbg, ubg, settings.stall_window, settings.stall_tol, settings.certify_tol)
+        ipopt["iteration_callback"] = stop
     started = time.perf_counter()
     solver = build_ipopt(nlp, ipopt)
     built = time.perf_counter() - started
-    lbg = np.concatenate([np.zeros(m_dyn), np.zeros(K * M), np.full(K, -np.inf)])
-    ubg = np.concatenate([np.zeros(m_dyn), np.full(K * M, np.inf), np.ones(K)])
     y = np.zeros(m_dyn) if start.y is None else start.y
     w = np.zeros(nz) if start.w is None else start.w
     # CasADi's Lagrangian is f + lam_g'g + lam_x'x: -lambda on rows held at their lower bound
