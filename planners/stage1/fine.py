@@ -122,9 +122,11 @@ class CentralLifted:
         iterations = solves = returns = stalls = 0
         built = solved = 0.0
         from_coarse = True  # this solve starts at the coarse end, not at an earlier solution
+        stall = True  # this solve may stop where its point settles (step 3b)
         while True:
             nlp = LiftedNLP.build(rows, problem, data, items, required)
-            solution = solve_lifted_ipopt(nlp, start, settings, stall=True)
+            solution = solve_lifted_ipopt(nlp, start, settings, stall=stall)
+            stall = True
             iterations, solves = iterations + solution.iterations, solves + 1
             built, solved = built + solution.build_seconds, solved + solution.solve_seconds
             if solution.stalled and solves <= settings.max_restarts:  # step 3b
@@ -132,8 +134,8 @@ class CentralLifted:
                 restart, restart_start, at = self.restart_at(problem, weights, trajectories, carried=items)
                 if at.solution.solved:
                     data, items, start = at.data, restart.items, restart_start
-                else:  # no fine QP to start from: IPOPT's own multipliers at the point
-                    start = solution.point
+                else:  # no fine QP to start from: IPOPT goes on from its point, to its own end
+                    start, stall = solution.point, False
                 from_coarse, stalls = False, stalls + 1
                 continue
             if not solution.success and not from_coarse and solves <= settings.max_restarts:

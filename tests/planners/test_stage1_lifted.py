@@ -210,6 +210,36 @@ def test_a_stalled_solve_restarts_from_its_point(monkeypatch):
     assert abs(result.objective - plain.objective) <= QUALITY * abs(plain.objective)
 
 
+def test_a_stalled_solve_without_a_fine_qp_goes_on_to_its_own_end(monkeypatch):
+    """When the fine QP at the stalled point does not solve, the solve goes on from that point with
+    IPOPT's own multipliers and the same items, this time without the stall rule."""
+    problem, weights, shape = bench_case(3)
+    calls = []
+
+    def stalling_first_solve(nlp, start, settings=None, options=None, stall=False):
+        cut = replace(settings, max_iterations=8) if not calls else settings
+        solution = solve_lifted_ipopt(nlp, start, cut, options, stall)
+        calls.append((nlp.items.copy(), start.z.copy(), solution.point.z.copy(), stall))
+        return replace(solution, status="User_Requested_Stop") if len(calls) == 1 else solution
+
+    real_fine_qp_at = CentralSCP.fine_qp_at
+
+    def unsolved_fine_qp_at(self, *args):
+        end = real_fine_qp_at(self, *args)
+        first = len(calls) == 1
+        return replace(end, solution=replace(end.solution, status="max_iter_reached")) if first else end
+
+    monkeypatch.setattr(fine, "solve_lifted_ipopt", stalling_first_solve)
+    monkeypatch.setattr(CentralSCP, "fine_qp_at", unsolved_fine_qp_at)
+    solver = CentralLifted(shape)
+    result = solver.solve(problem, weights, TrajectorySet(*initial_guess(problem)))
+    (first_items, _, first_end, first_stall), (second_items, second_start, _, second_stall) = calls[:2]
+    assert first_stall and not second_stall
+    np.testing.assert_array_equal(second_start, first_end)
+    np.testing.assert_array_equal(second_items, first_items)
+    assert solver.last_report.stalls == 1 and result.record.return_status.startswith("converged"), result.record
+
+
 @pytest.mark.slow
 def test_the_stall_rule_cuts_a_singular_tail():
     """Paper-scaling N = 5 with the x100 report, the problem without agent 0: IPOPT's first lifted
