@@ -214,12 +214,14 @@ class LiftedSettings:
     once more from its point with fresh multipliers (those of the SCP's fine QP there), kept when it
     ends certified and lower (:mod:`planners.stage1.fine`, step 5); ``stall_window`` (iterations)
     and ``stall_tol``: a solve whose objective moved by at most ``stall_tol`` relative over the last
-    ``stall_window`` IPOPT iterations, its constraints held within ``certify_tol``, is stopped and
-    restarted from its point with fresh multipliers (step 3b; ``stall_window=0``: never).
-    Measured on the first lifted solves of paper-scaling N = 5 and 10 with the x100 report
-    (2026-12-24): windows of 5 to 25 and tolerances of 1e-9 and 1e-10 stop the one solve in a
-    singular tail (N = 5 without agent 0, at iterations 100 to 461 of 724, 6.9e-9 to 5.8e-10 above
-    its end; 10 and 1e-9: at 102) and none of the other 16.
+    ``stall_window`` IPOPT iterations, while its least scaled KKT residual over them stayed above
+    ``stall_ratio`` times the least before them and its constraints held within ``certify_tol``,
+    is stopped and restarted from its point with fresh multipliers (step 3b; ``stall_window=0``:
+    never). Measured on the first lifted solves of paper-scaling N = 4, 5 and 10 with the x100 report
+    (2026-12-24), on the objective alone: windows of 15 to 25 stop the one solve in a singular
+    tail (N = 5 without agent 0, at iterations 110 to 148 of 724, 6.5e-9 to 4.8e-9 above its end)
+    and none of the other 17; a window of 10 or 12 also stops N = 4 without agent 2 at iteration 41
+    of 51, which the residual's test leaves alone.
     """
 
     screen_margin: float = 1.0
@@ -231,8 +233,9 @@ class LiftedSettings:
     max_iterations: int = 1000
     coarse_trust_region: float = float("inf")
     polish: bool = True
-    stall_window: int = 10
+    stall_window: int = 15
     stall_tol: float = 1e-9
+    stall_ratio: float = 0.9
 
 
 # -- QP profiles and their retry chains -------------------------------------------------------------

@@ -14,13 +14,14 @@ solved by IPOPT, with check-and-add over every item.
    with a positive margin is certified by that direction with zero multipliers, so the last
    solution is a KKT point of the lifted NLP over *all* items.
 3b. A solve whose objective has stopped moving (``stall_window`` IPOPT iterations within
-   ``stall_tol`` relative, its rows, norms and dynamics held) is stopped there and restarted from
+   ``stall_tol`` relative, its least KKT residual over them at least ``stall_ratio`` times the
+   least before, its rows, norms and dynamics held) is stopped there and restarted from
    its point as the polish starts (step 5: the items and multipliers of the SCP's fine QP at that
    point), carrying its items. On a contact carried by the two intervals that share its sample
    point the limit KKT matrix is singular, and IPOPT's dual infeasibility then falls linearly while
    the point no longer moves: on paper-scaling N = 5 without agent 0 (x100 report) the first
-   solve stops at iteration 101 of what were 724, and the lifted phase ends after 208 IPOPT
-   iterations in all instead of 914, 3.4e-12 (relative) from where it ended before.
+   solve stops at iteration 108 of what were 724, and the lifted phase ends after 205 IPOPT
+   iterations in all instead of 914, 7e-13 (relative) from where it ended before.
 4. When a restart fails (the items it added were crossed at the earlier solution, and IPOPT cannot
    uncross them from there: paper-scaling N = 10 without agent 6 reports the problem infeasible),
    IPOPT solves again from the coarse end, where they are not crossed, carrying every item so far;

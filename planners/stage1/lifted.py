@@ -27,6 +27,7 @@ its multipliers are from the conditions above.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import casadi as ca
@@ -135,15 +136,29 @@ class LiftedSolution:
 
 
 class StallStop(ca.Callback):
-    """IPOPT's iteration callback that stops a solve whose objective ``f`` has moved by at most
-    ``tol |f|`` over the last ``window`` iterations while ``g`` stays within ``[lbg - feasibility,
-    ubg + feasibility]``: the point has settled and only the multipliers are still converging."""
+    """IPOPT's iteration callback that stops a solve whose point has settled while its multipliers
+    converge slowly: over the last ``window`` iterations the objective ``f`` moved by at most
+    ``tol |f|``, the least scaled KKT residual ``residual(x, lam_g, lam_x)`` of those iterations is
+    at least ``ratio`` times the least before them, and ``g`` is within ``[lbg - feasibility, ubg +
+    feasibility]``. (A solve about to converge lowers its residual by orders of magnitude over a
+    window; one in a singular tail by a few per cent.)"""
 
-    def __init__(self, nx: int, lbg: np.ndarray, ubg: np.ndarray, window: int, tol: float, feasibility: float):
+    def __init__(
+        self,
+        nx: int,
+        lbg: np.ndarray,
+        ubg: np.ndarray,
+        residual: Callable[[np.ndarray, np.ndarray, np.ndarray], float],
+        window: int,
+        tol: float,
+        ratio: float,
+        feasibility: float,
+    ):
         ca.Callback.__init__(self)
-        self.nx, self.lbg, self.ubg = nx, lbg, ubg
-        self.window, self.tol, self.feasibility = window, tol, feasibility
+        self.nx, self.lbg, self.ubg, self.residual = nx, lbg, ubg, residual
+        self.window, self.tol, self.ratio, self.feasibility = window, tol, ratio, feasibility
         self.objectives: list[float] = []
+        self.residuals: list[float] = []
         self.construct("lifted_stall_stop", {})
 
     def get_n_in(self) -> int:
@@ -163,14 +178,17 @@ class StallStop(ca.Callback):
         return ca.Sparsity.dense(size[ca.nlpsol_out(i)]) if ca.nlpsol_out(i) in size else ca.Sparsity(0, 0)
 
     def eval(self, arg: list) -> list:
-        f = float(arg[ca.nlpsol_out().index("f")])
+        value = dict(zip(ca.nlpsol_out(), arg, strict=True))
+        f = float(value["f"])
+        x, g, lam_g, lam_x = (np.asarray(value[k]).ravel() for k in ("x", "g", "lam_g", "lam_x"))
         self.objectives.append(f)
+        self.residuals.append(self.residual(x, lam_g, lam_x))
         if len(self.objectives) <= self.window:
             return [0]
-        g = np.asarray(arg[ca.nlpsol_out().index("g")]).ravel()
         violation = max(float(np.max(self.lbg - g, initial=0.0)), float(np.max(g - self.ubg, initial=0.0)))
-        moved = abs(self.objectives[-1 - self.window] - f)
-        return [int(moved <= self.tol * abs(f) and violation <= self.feasibility)]
+        settled = abs(self.objectives[-1 - self.window] - f) <= self.tol * abs(f)
+        slow = min(self.residuals[-self.window :]) >= self.ratio * min(self.residuals[: -self.window])
+        return [int(settled and slow and violation <= self.feasibility)]
 
 
 def _dm(matrix: sp.spmatrix) -> ca.DM:
@@ -236,8 +254,14 @@ def solve_lifted_ipopt(
     lbg = np.concatenate([np.zeros(m_dyn), np.zeros(K * M), np.full(K, -np.inf)])
     ubg = np.concatenate([np.zeros(m_dyn), np.full(K * M, np.inf), np.ones(K)])
     if stall and settings.stall_window > 0:
-        stop = StallStop(nz + 2 * K, lbg, ubg, settings.stall_window, settings.stall_tol, settings.certify_tol)
-        ipopt["iteration_callback"] = stop
+
+        def residual(x: np.ndarray, lam_g: np.ndarray, lam_x: np.ndarray) -> float:
+            return kkt_residual(nlp, _lifted_point(nlp, x, lam_g, lam_x), settings)
+
+        window, tol, ratio = settings.stall_window, settings.stall_tol, settings.stall_ratio
+        ipopt["iteration_callback"] = StallStop(
+            nz + 2 * K, lbg, ubg, residual, window, tol, ratio, settings.certify_tol
+        )
     started = time.perf_counter()
     solver = build_ipopt(nlp, ipopt)
     built = time.perf_counter() - started
@@ -253,18 +277,22 @@ def solve_lifted_ipopt(
     sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, lam_g0=lam_g0, lam_x0=lam_x0)
     seconds = time.perf_counter() - started
     stats = solver.stats()
-    x = np.asarray(sol["x"]).ravel()
-    lam_g = np.asarray(sol["lam_g"]).ravel()
-    point = LiftedPoint(
+    point = _lifted_point(nlp, *(np.asarray(sol[k]).ravel() for k in ("x", "lam_g", "lam_x")))
+    status = str(stats.get("return_status", "unknown"))
+    return LiftedSolution(point, status, int(stats.get("iter_count", -1)), built, seconds)
+
+
+def _lifted_point(nlp: LiftedNLP, x: np.ndarray, lam_g: np.ndarray, lam_x: np.ndarray) -> LiftedPoint:
+    """The point and multipliers of IPOPT's ``x``, ``lam_g`` and ``lam_x`` on ``nlp``."""
+    K, M, nz, m_dyn = nlp.n_items, nlp.points_per_item, len(nlp.q), nlp.D.shape[0]
+    return LiftedPoint(
         z=x[:nz],
         n=x[nz:].reshape(K, 2),
         lam=np.maximum(-lam_g[m_dyn : m_dyn + K * M], 0.0).reshape(K, M),
         sigma=np.maximum(lam_g[m_dyn + K * M :], 0.0),
         y=-lam_g[:m_dyn],
-        w=np.asarray(sol["lam_x"]).ravel()[:nz],
+        w=lam_x[:nz],
     )
-    status = str(stats.get("return_status", "unknown"))
-    return LiftedSolution(point, status, int(stats.get("iter_count", -1)), built, seconds)
 
 
 def kkt_residual(nlp: LiftedNLP, point: LiftedPoint, settings: LiftedSettings | None = None) -> float:

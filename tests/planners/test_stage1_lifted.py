@@ -167,19 +167,22 @@ def test_a_failed_restart_solves_again_from_the_coarse_end(monkeypatch):
     assert report.kkt <= solver.settings.kkt_tol and report.margin >= -solver.settings.certify_tol
 
 
-def test_the_stall_stop_stops_a_settled_feasible_solve_only():
-    """:class:`StallStop` asks IPOPT to stop once the objective has moved by at most ``tol`` relative
-    over ``window`` iterations with every constraint held, and not while it moves or is violated."""
+def test_the_stall_stop_stops_a_settled_feasible_slow_solve_only():
+    """:class:`StallStop` asks IPOPT to stop once, over the last ``window`` iterations, the objective
+    has moved by at most ``tol`` relative, the least KKT residual has not fallen below ``ratio``
+    times the least before, and every constraint holds; not while any of the three fails."""
     lbg, ubg = np.array([0.0, -np.inf]), np.array([0.0, 1.0])
-    stop = StallStop(2, lbg, ubg, window=3, tol=1e-9, feasibility=1e-9)
+    residuals = iter([1.0, 0.5, 0.1, 1e-3, 1e-3, 9.5e-4, 9.5e-4, 9.4e-4, 9.4e-4, 9.4e-4, 9.3e-4])
+    stop = StallStop(2, lbg, ubg, lambda x, lam_g, lam_x: next(residuals), 3, 1e-9, 0.9, 1e-9)
 
     def step(f: float, g: list[float]) -> int:
         return int(stop(np.zeros(2), f, np.array(g), np.zeros(2), np.zeros(2), np.zeros(0)))
 
     held, violated, c = [0.0, 0.5], [1e-6, 0.5], 8.0 * (1 - 1e-8)
     assert [step(f, held) for f in (10.0, 9.0, 8.0, 8.0, 8.0)] == [0] * 5  # the first window, then moving
-    assert [step(c, held) for _ in range(3)] == [0] * 3  # 1e-8 relative below 8 over the window
-    assert step(c, violated) == 0  # settled over the window, but a constraint is off by 1e-6
+    assert step(8.0, held) == 0  # settled, but the least residual fell from 0.1 to 9.5e-4 over the window
+    assert [step(c, held) for _ in range(3)] == [0] * 3  # slow now, but 1e-8 relative below 8
+    assert step(c, violated) == 0  # settled and slow over the window, but a constraint is off by 1e-6
     assert step(c, held) == 1
 
 
@@ -245,7 +248,7 @@ def test_the_stall_rule_cuts_a_singular_tail():
     """Paper-scaling N = 5 with the x100 report, the problem without agent 0: IPOPT's first lifted
     solve settles by iteration ~100 and then spends ~600 more in a singular tail (docs/performance.md,
     "What limits it"); the stall rule stops it there, and the restart ends certified at the point
-    the tail reaches (the end without the rule, 914 IPOPT iterations, is 3.4e-12 lower)."""
+    the tail reaches (the end without the rule, 914 IPOPT iterations, is 7e-13 lower)."""
     problem, weights, _ = bench_case(5)
     problem, weights = problem.without(0), weights[1:]
     dims = (problem.n_agents, problem.horizon, len(problem.obstacles), problem.dynamics.dt)
