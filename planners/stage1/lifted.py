@@ -20,8 +20,9 @@ resultant at the edge's foot. The SCP's alternation cannot move an edge contact 
 edge normal), so it can stop at a point where the second condition fails.
 
 :class:`LiftedNLP` holds the NLP of one item set as numbers; :func:`solve_lifted_ipopt` solves it with
-IPOPT (CasADi, exact Hessian, MUMPS), warm-started; :func:`kkt_residual` measures how far a point and
-its multipliers are from the conditions above.
+IPOPT (CasADi, exact Hessian, MUMPS), warm-started, and :class:`StallStop` can stop it where its point
+has settled; :func:`kkt_residual` measures how far a point and its multipliers are from the
+conditions above.
 """
 
 from __future__ import annotations
