@@ -126,11 +126,12 @@ class CentralLifted:
         stall = True  # this solve may stop where its point settles (step 3b)
         while True:
             nlp = LiftedNLP.build(rows, problem, data, items, required)
-            solution = solve_lifted_ipopt(nlp, start, settings, stall=stall)
+            # the last solve the restart limit allows runs to IPOPT's own end
+            solution = solve_lifted_ipopt(nlp, start, settings, stall=stall and solves < settings.max_restarts)
             stall = True
             iterations, solves = iterations + solution.iterations, solves + 1
             built, solved = built + solution.build_seconds, solved + solution.solve_seconds
-            if solution.stalled and solves <= settings.max_restarts:  # step 3b
+            if solution.stalled:  # step 3b
                 trajectories = TrajectorySet(*self.layout.split(solution.point.z))
                 restart, restart_start, at = self.restart_at(problem, weights, trajectories, carried=items)
                 if at.solution.solved:

@@ -243,6 +243,25 @@ def test_a_stalled_solve_without_a_fine_qp_goes_on_to_its_own_end(monkeypatch):
     assert solver.last_report.stalls == 1 and result.record.return_status.startswith("converged"), result.record
 
 
+def test_the_last_solve_the_restart_limit_allows_runs_to_its_own_end(monkeypatch):
+    """With ``max_restarts=1`` the solve after a stalled one is the last the limit allows: it runs
+    without the stall rule (a stall there could only end the lifted phase uncertified)."""
+    problem, weights, shape = bench_case(3)
+    flags = []
+
+    def stalling_first_solve(nlp, start, settings=None, options=None, stall=False):
+        cut = replace(settings, max_iterations=8) if not flags else settings
+        flags.append(stall)
+        solution = solve_lifted_ipopt(nlp, start, cut, options, stall)
+        return replace(solution, status="User_Requested_Stop") if len(flags) == 1 else solution
+
+    monkeypatch.setattr(fine, "solve_lifted_ipopt", stalling_first_solve)
+    solver = CentralLifted(shape, LiftedSettings(max_restarts=1))
+    result = solver.solve(problem, weights, TrajectorySet(*initial_guess(problem)))
+    assert flags[:2] == [True, False] and solver.last_report.stalls == 1
+    assert result.record.return_status.startswith("converged"), result.record
+
+
 @pytest.mark.slow
 def test_the_stall_rule_cuts_a_singular_tail():
     """Paper-scaling N = 5 with the x100 report, the problem without agent 0: IPOPT's first lifted
