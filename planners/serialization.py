@@ -42,7 +42,8 @@ def _check_keys(data, known: tuple[str, ...], where: str) -> None:
         lowered = {k.lower(): k for k in known}
         close = difflib.get_close_matches(name.lower(), list(lowered), n=1)
         hint = f"did you mean {lowered[close[0]]!r}?" if close else f"expected one of {', '.join(known)}"
-        raise ValidationError(f"{where}{name}", f"unknown key; {hint}")
+        shown = name if name.isprintable() else repr(name)  # a control character would break the line
+        raise ValidationError(f"{where}{shown}", f"unknown key; {hint}")
 
 
 def scenario_digest(problem: Problem, **extra: Any) -> str:

@@ -182,6 +182,7 @@ def _with(path, value) -> dict:
 @given(data=malformed(), suffix=st.sampled_from([".json", ".yaml"]))
 @example(data=_with(("agents", 0, "x0", 0), 1e308), suffix=".json")  # the start that overflowed the validation
 @example(data=_with(("agents", 1, "Q", 0, 0), sys.float_info.max), suffix=".yaml")
+@example(data={"\x1e": 0}, suffix=".json")  # a key that is a line break to str.splitlines
 def test_a_malformed_scenario_file_is_one_line_and_exit_2(tmp_path, capsys, no_solver, data, suffix):
     path = write(tmp_path, data, suffix)
     status, err = run_cli(path, capsys)
