@@ -59,6 +59,10 @@ class StoreError(RuntimeError):
     """A results store that cannot be read or written; the message names the file."""
 
 
+#: how often, and how long apart (s), a new store's switch to WAL mode is tried while another
+#: process holds the file
+_WAL_ATTEMPTS, _WAL_RETRY_S = 100, 0.05
+
 #: the columns of the ``results`` table this version reads
 _COLUMNS = ("key", "task", "result", "status", "elapsed_s", "worker", "finished_at")
 
@@ -91,10 +95,25 @@ class ResultStore:
             self._conn.close()
             raise
 
+    def _write_ahead_log(self) -> None:
+        """Switch the file to WAL mode (kept in the file). The switch needs the file to itself and
+        SQLite does not wait for that, so two processes opening a new store at once retry it."""
+        for _ in range(_WAL_ATTEMPTS):
+            if str(self._conn.execute("PRAGMA journal_mode").fetchone()[0]).lower() == "wal":
+                return
+            try:
+                self._conn.execute("PRAGMA journal_mode=WAL")
+                return
+            except sqlite3.OperationalError as exc:
+                if "locked" not in str(exc):
+                    raise
+                time.sleep(_WAL_RETRY_S)
+        self._conn.execute("PRAGMA journal_mode=WAL")  # the last attempt reports its own error
+
     def _open(self) -> None:
         """WAL mode, an integrity check, the tables and the schema version."""
         path = self.path
-        self._conn.execute("PRAGMA journal_mode=WAL")
+        self._write_ahead_log()
         self._conn.execute("PRAGMA synchronous=FULL")
         check = self._conn.execute("PRAGMA quick_check").fetchone()[0]
         if check != "ok":
