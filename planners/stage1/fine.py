@@ -133,9 +133,9 @@ class CentralLifted:
             built, solved = built + solution.build_seconds, solved + solution.solve_seconds
             if solution.stalled:  # step 3b
                 trajectories = TrajectorySet(*self.layout.split(solution.point.z))
-                restart, restart_start, at = self.restart_at(problem, weights, trajectories, carried=items)
-                if at.solution.solved:
-                    data, items, start = at.data, restart.items, restart_start
+                at_items, at_start, at = self.restart_start(problem, weights, trajectories, items)
+                if at.solution.solved:  # the loop builds the NLP of these items on the QP's data
+                    data, items, start = at.data, at_items, at_start
                 else:  # no fine QP to start from: IPOPT goes on from its point, to its own end
                     start, stall = solution.point, False
                 from_coarse, stalls = False, stalls + 1
@@ -167,17 +167,23 @@ class CentralLifted:
         certified = solution.success and report.margin >= -settings.certify_tol and kkt <= settings.kkt_tol
         return (point if certified else None), report
 
-    def restart_at(
+    def restart_start(
         self, problem: Problem, weights, trajectories: TrajectorySet, carried: np.ndarray | None = None
-    ) -> tuple[LiftedNLP, LiftedPoint, CoarseEnd]:
-        """The lifted NLP and its warm start at ``trajectories``: the items with margin at most
-        ``screen_margin`` there, those of the SCP's fine QP at that point and those ``carried``, with
-        that QP's multipliers (step 2's start, at a point instead of the coarse end); and that QP (its
-        ``data`` and whether it solved)."""
+    ) -> tuple[np.ndarray, LiftedPoint, CoarseEnd]:
+        """The items and warm start of a lifted solve at ``trajectories``: the items with margin at
+        most ``screen_margin`` there, those of the SCP's fine QP at that point and those ``carried``,
+        with that QP's multipliers (step 2's start, at a point instead of the coarse end); and that QP
+        (its ``data`` and whether it solved)."""
         end = self.scp.fine_qp_at(problem, weights, trajectories, self.settings.screen_margin)
-        required = self.rows.required(problem)
-        items, start = self.start(problem, end, required, carried)
-        return LiftedNLP.build(self.rows, problem, end.data, items, required), start, end
+        items, start = self.start(problem, end, self.rows.required(problem), carried)
+        return items, start, end
+
+    def restart_at(
+        self, problem: Problem, weights, trajectories: TrajectorySet
+    ) -> tuple[LiftedNLP, LiftedPoint, CoarseEnd]:
+        """:meth:`restart_start` with its lifted NLP built (the polish, the reference)."""
+        items, start, end = self.restart_start(problem, weights, trajectories)
+        return LiftedNLP.build(self.rows, problem, end.data, items, self.rows.required(problem)), start, end
 
     def polish(
         self, problem: Problem, weights, point: LiftedPoint, report: FineReport
