@@ -178,18 +178,28 @@ class StallStop(ca.Callback):
         size = {"f": 1, "x": self.nx, "lam_x": self.nx, "g": len(self.lbg), "lam_g": len(self.lbg)}
         return ca.Sparsity.dense(size[ca.nlpsol_out(i)]) if ca.nlpsol_out(i) in size else ca.Sparsity(0, 0)
 
-    def eval(self, arg: list) -> list:
-        value = dict(zip(ca.nlpsol_out(), arg, strict=True))
-        f = float(value["f"])
-        x, g, lam_g, lam_x = (np.asarray(value[k]).ravel() for k in ("x", "g", "lam_g", "lam_x"))
+    def has_eval_buffer(self) -> bool:
+        return True
+
+    def eval_buffer(self, arg: tuple, res: tuple) -> int:
+        """IPOPT's iterate as views of its buffers (no copy: at N = 10 copying ``x``, ``g`` and the
+        multipliers into ``DM``s and arrays took 6-7 ms of every iteration's ~80 ms)."""
+        value = dict(zip(ca.nlpsol_out(), arg, strict=True))  # lam_p's empty buffer is None
+        value = {name: np.frombuffer(value[name], dtype=np.float64) for name in ("f", "x", "g", "lam_g", "lam_x")}
+        stop = self.stop(float(value["f"][0]), value["x"], value["g"], value["lam_g"], value["lam_x"])
+        np.frombuffer(res[0], dtype=np.float64)[0] = float(stop)
+        return 0
+
+    def stop(self, f: float, x: np.ndarray, g: np.ndarray, lam_g: np.ndarray, lam_x: np.ndarray) -> bool:
+        """Record the iterate; whether the solve has stalled there."""
         self.objectives.append(f)
         self.residuals.append(self.residual(x, lam_g, lam_x))
         if len(self.objectives) <= self.window:
-            return [0]
+            return False
         violation = max(float(np.max(self.lbg - g, initial=0.0)), float(np.max(g - self.ubg, initial=0.0)))
         settled = abs(self.objectives[-1 - self.window] - f) <= self.tol * abs(f)
         slow = min(self.residuals[-self.window :]) >= self.ratio * min(self.residuals[: -self.window])
-        return [int(settled and slow and violation <= self.feasibility)]
+        return settled and slow and violation <= self.feasibility
 
 
 def _dm(matrix: sp.spmatrix) -> ca.DM:
