@@ -1,4 +1,4 @@
-"""Plot mechanism and Stage-1 time against N from ``aam-vcg bench`` JSON files, with the fitted
+"""Plot mechanism, critical-path and Stage-1 time against N from ``aam-vcg bench`` JSON files, with the fitted
 growth exponent ``b`` of ``time = a N^b`` (least squares in log-log).
 
     python benchmarks/plot_bench.py benchmarks/results/bench-2026-12-16-inter-default.json [...] \\
@@ -43,10 +43,14 @@ def main(argv: list[str] | None = None) -> int:
     rows = load_rows(args.json, args.variant)
     n = np.array([r["n_agents"] for r in rows], dtype=float)
     fig, ax = plt.subplots(figsize=(6, 4))
-    curves = (("mechanism_s", f"{args.variant} mechanism with transfers"), ("stage1_s", "Stage 1 (allocation)"))
+    curves = (
+        ("mechanism_s", f"{args.variant} mechanism with transfers"),
+        ("critical_path_s", "critical path (a worker per pipeline)"),
+        ("stage1_s", "Stage 1 (allocation)"),
+    )
     for key, label in curves:
-        t = np.array([r[key] if r[key] is not None else np.nan for r in rows], dtype=float)
-        if not np.all(np.isfinite(t)):  # e.g. P6 has no Stage 1 on the reports
+        t = np.array([np.nan if r.get(key) is None else r[key] for r in rows], dtype=float)
+        if not np.all(np.isfinite(t)):  # P6 has no Stage 1 on the reports; older files no critical path
             continue
         ax.loglog(n, t, "o-", label=f"{label}: ~N^{growth_exponent(n, t):.1f}")
         print(f"{key}: growth exponent {growth_exponent(n, t):.2f}")
@@ -54,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
     if base:
         ax.loglog(*zip(*base, strict=True), "s--", label="Opti baseline Stage 1")
     ax.set_xlabel("agents N")
-    ax.set_ylabel("seconds (one process)")
+    ax.set_ylabel("seconds (one process but the critical path)")
     ax.set_xticks(n, [str(int(v)) for v in n])
     ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     ax.grid(True, which="both", alpha=0.3)
