@@ -58,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
     if base:
         ax.loglog(*zip(*base, strict=True), "s--", label="Opti baseline Stage 1")
     ax.set_xlabel("agents N")
-    ax.set_ylabel("seconds (one process but the critical path)")
+    ax.set_ylabel("seconds")
     ax.set_xticks(n, [str(int(v)) for v in n])
     ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     ax.grid(True, which="both", alpha=0.3)
