@@ -20,6 +20,19 @@ from planners.stage1.nlp import CentralShape
 from planners.stage1.scp import CentralSCP
 
 
+def stalling_first_solve(calls: list):
+    """``solve_lifted_ipopt`` whose first solve is cut at 8 IPOPT iterations and reported as stalled;
+    each call appends ``(items, start z, end z, stall)`` to ``calls``."""
+
+    def solve(nlp, start, settings=None, options=None, stall=False):
+        cut = replace(settings, max_iterations=8) if not calls else settings
+        solution = solve_lifted_ipopt(nlp, start, cut, options, stall)
+        calls.append((nlp.items.copy(), start.z.copy(), solution.point.z.copy(), stall))
+        return replace(solution, status="User_Requested_Stop") if len(calls) == 1 else solution
+
+    return solve
+
+
 def test_the_stall_stop_stops_a_settled_feasible_slow_solve_only():
     """:class:`StallStop` asks IPOPT to stop once, over the last ``window`` iterations, the objective
     has moved by at most ``tol`` relative, the least KKT residual has not fallen below ``ratio``
@@ -47,19 +60,12 @@ def test_a_stalled_solve_restarts_from_its_point(monkeypatch):
     guess = TrajectorySet(*initial_guess(problem))
     plain = CentralLifted(shape).solve(problem, weights, guess)
     calls = []
-
-    def stalling_first_solve(nlp, start, settings=None, options=None, stall=False):
-        cut = replace(settings, max_iterations=8) if not calls else settings
-        solution = solve_lifted_ipopt(nlp, start, cut, options, stall)
-        calls.append((nlp.items.copy(), start.z.copy(), solution.point.z.copy()))
-        return replace(solution, status="User_Requested_Stop") if len(calls) == 1 else solution
-
-    monkeypatch.setattr(fine, "solve_lifted_ipopt", stalling_first_solve)
+    monkeypatch.setattr(fine, "solve_lifted_ipopt", stalling_first_solve(calls))
     solver = CentralLifted(shape)
     result = solver.solve(problem, weights, guess)
     report = solver.last_report
     assert report.stalls == 1 and "(1 stalled)" in result.record.return_status, result.record
-    (first_items, _, first_end), (second_items, second_start, _) = calls[:2]
+    (first_items, _, first_end, _), (second_items, second_start, _, _) = calls[:2]
     np.testing.assert_array_equal(second_start, first_end)  # the restart starts at the stalled point
     assert np.isin(first_items, second_items).all()
     assert report.kkt <= solver.settings.kkt_tol and report.margin >= -solver.settings.certify_tol
@@ -71,13 +77,6 @@ def test_a_stalled_solve_without_a_fine_qp_goes_on_to_its_own_end(monkeypatch):
     IPOPT's own multipliers and the same items, this time without the stall rule."""
     problem, weights, shape = bench_case(3)
     calls = []
-
-    def stalling_first_solve(nlp, start, settings=None, options=None, stall=False):
-        cut = replace(settings, max_iterations=8) if not calls else settings
-        solution = solve_lifted_ipopt(nlp, start, cut, options, stall)
-        calls.append((nlp.items.copy(), start.z.copy(), solution.point.z.copy(), stall))
-        return replace(solution, status="User_Requested_Stop") if len(calls) == 1 else solution
-
     real_fine_qp_at = CentralSCP.fine_qp_at
 
     def unsolved_fine_qp_at(self, *args):
@@ -85,7 +84,7 @@ def test_a_stalled_solve_without_a_fine_qp_goes_on_to_its_own_end(monkeypatch):
         first = len(calls) == 1
         return replace(end, solution=replace(end.solution, status="max_iter_reached")) if first else end
 
-    monkeypatch.setattr(fine, "solve_lifted_ipopt", stalling_first_solve)
+    monkeypatch.setattr(fine, "solve_lifted_ipopt", stalling_first_solve(calls))
     monkeypatch.setattr(CentralSCP, "fine_qp_at", unsolved_fine_qp_at)
     solver = CentralLifted(shape)
     result = solver.solve(problem, weights, TrajectorySet(*initial_guess(problem)))
@@ -100,18 +99,11 @@ def test_the_last_solve_the_restart_limit_allows_runs_to_its_own_end(monkeypatch
     """With ``max_restarts=1`` the solve after a stalled one is the last the limit allows: it runs
     without the stall rule (a stall there could only end the lifted phase uncertified)."""
     problem, weights, shape = bench_case(3)
-    flags = []
-
-    def stalling_first_solve(nlp, start, settings=None, options=None, stall=False):
-        cut = replace(settings, max_iterations=8) if not flags else settings
-        flags.append(stall)
-        solution = solve_lifted_ipopt(nlp, start, cut, options, stall)
-        return replace(solution, status="User_Requested_Stop") if len(flags) == 1 else solution
-
-    monkeypatch.setattr(fine, "solve_lifted_ipopt", stalling_first_solve)
+    calls = []
+    monkeypatch.setattr(fine, "solve_lifted_ipopt", stalling_first_solve(calls))
     solver = CentralLifted(shape, LiftedSettings(max_restarts=1))
     result = solver.solve(problem, weights, TrajectorySet(*initial_guess(problem)))
-    assert flags[:2] == [True, False] and solver.last_report.stalls == 1
+    assert [call[3] for call in calls[:2]] == [True, False] and solver.last_report.stalls == 1
     assert result.record.return_status.startswith("converged"), result.record
 
 
