@@ -115,15 +115,18 @@ def test_worker_processes_step_the_same_rollouts():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("variant", "low", "high"), [("P1", 3.0, 100.0), ("P4", 0.3, 2.0)])
-def test_learned_multipliers_move_under_p1_and_stay_near_one_under_p4(variant, low, high):
-    """compact-3, 1,500 agent steps, seed 0, shared policy: measured 8.58 for every agent under P1 and
-    0.549 under P4 (commit e3d7a2e; 0.646 after 3,000 steps). Under P4 the learned report sits a little
-    below 1: overstating costs more than understating there, so PPO's exploration noise tilts the
-    mean down; the band is a factor 1/3 .. 2 around the truth. P6 is not in this test: its utility
-    is flat in the report over wide ranges (truth is weakly dominant), so PPO drifts there."""
+@pytest.mark.parametrize(("variant", "steps", "low", "high"), [("P1", 1500, 3.0, 100.0), ("P4", 1000, 0.3, 2.0)])
+def test_learned_multipliers_move_under_p1_and_stay_near_one_under_p4(variant, steps, low, high):
+    """compact-3, seed 0, shared policy: measured P1 7.08 for every agent after 1,500 agent steps and
+    P4 0.529 after 1,000 (commit c16b06f; at e3d7a2e P1 8.58 and P4 0.549 after 1,500, P4 0.646 after
+    3,000). Under P4 the learned report sits a little below 1: overstating costs more than
+    understating there, so PPO's exploration noise tilts the mean down; the band is a factor 1/3 .. 2
+    around the truth. P4 runs 1,000 steps (each step is four Stage 1s, P1's one): P1 after 1,000 steps
+    is at 3.26, so a P4 under which overstating paid as under P1 would leave the band as well. P6 is
+    not in this test: its utility is flat in the report over wide ranges (truth is weakly dominant),
+    so PPO drifts there."""
     training = train(
-        1500, seed=0, scenario="compact", n_agents=3, variant=variant, ppo=dict(PPO_DEFAULTS),
+        steps, seed=0, scenario="compact", n_agents=3, variant=variant, ppo=dict(PPO_DEFAULTS),
         mechanism_options={"inter_sample_safety": False},  # sampled-only, as measured: incentives, not safety
     )  # fmt: skip
     obs, codec = observations(3)
