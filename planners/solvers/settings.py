@@ -222,6 +222,18 @@ class LiftedSettings:
     tail (N = 5 without agent 0, at iterations 110 to 148 of 724, 6.5e-9 to 4.8e-9 above its end)
     and none of the other 17; a window of 10 or 12 also stops N = 4 without agent 2 at iteration 41
     of 51, which the residual's test leaves alone.
+
+    ``carry_perturbation_from`` (variables ``z`` and ``n``): on a lifted NLP at least this large,
+    IPOPT starts each iteration's inertia correction from the last iteration's Hessian perturbation
+    instead of first factoring the unperturbed matrix (:func:`planners.stage1.lifted.build_ipopt`).
+    Measured side by side on the 11 Stage 1s of paper-scaling N = 10 with the x100 report (21,000
+    to 25,000 variables, 2026-12-24): 514 -> 387 s, every one faster, 5,580 -> 5,886 IPOPT
+    iterations, eight at the same point to 2e-11, two lower (3.2e-6, 2.4e-7) and one 7.0e-8
+    higher. On the 30 of the nominal case, paper-scaling N = 5 and Monte Carlo draws 0-4 (at most
+    9,000 variables), where IPOPT needs no perturbation on most iterations, it costs more than it
+    saves: 40.6 -> 46.0 s, 2,632 -> 3,485 iterations. Between the two (paper-scaling N = 6 to 9)
+    it is not measured; the default carries it from N = 8. ``0`` carries it on every NLP, ``inf``
+    on none.
     """
 
     screen_margin: float = 1.0
@@ -236,6 +248,7 @@ class LiftedSettings:
     stall_window: int = 15
     stall_tol: float = 1e-9
     stall_ratio: float = 0.9
+    carry_perturbation_from: float = 15_000
 
 
 # -- QP profiles and their retry chains -------------------------------------------------------------

@@ -118,13 +118,15 @@ class LiftedPoint:
 @dataclass(frozen=True, eq=False)
 class LiftedSolution:
     """IPOPT's end point on one :class:`LiftedNLP`: the point, IPOPT's status and iterations, the
-    seconds of the build and of the solve."""
+    seconds of the build and of the solve, and on how many iterations IPOPT perturbed the Hessian
+    (its inertia correction)."""
 
     point: LiftedPoint
     status: str
     iterations: int
     build_seconds: float
     solve_seconds: float
+    perturbed_iterations: int = 0
 
     @property
     def success(self) -> bool:
@@ -213,13 +215,22 @@ def _selection(rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int]) -> ca
     return _dm(sp.csc_matrix((np.ones(len(rows)), (rows, cols)), shape=shape))
 
 
-def build_ipopt(nlp: LiftedNLP, options: dict) -> ca.Function:
+def build_ipopt(nlp: LiftedNLP, options: dict, carry_perturbation: bool = False) -> ca.Function:
     """IPOPT on ``nlp`` over ``x = [z; n]`` as a CasADi ``MX`` graph of a few sparse products (its build
     does not grow with the item count): ``g = [D z; S (Q(z) .* E n) - d; S_2 (n .* n)]``, ``E``
-    repeating each ``n_k`` for the item's points, ``S`` summing the two axes of each row."""
+    repeating each ``n_k`` for the item's points, ``S`` summing the two axes of each row.
+
+    With ``carry_perturbation`` ``x`` ends in one more variable ``v`` that enters neither the cost
+    nor any constraint (start it at 0, unbounded; it stays 0). Its row of the KKT matrix is zero
+    unless the Hessian is perturbed, so IPOPT's degeneracy test (its first three iterations) finds
+    the Hessian structurally singular, and from then on IPOPT starts each iteration's inertia
+    correction from the last perturbation times ``perturb_dec_fact`` (IPOPT's
+    ``PDPerturbationHandler``) instead of first factoring the unperturbed matrix, which on a lifted
+    NLP has the wrong inertia on most iterations: one or two factorizations per iteration instead of
+    two or three."""
     nz, K, M = len(nlp.q), nlp.n_items, nlp.points_per_item
-    x = ca.MX.sym("x", nz + 2 * K)
-    z, n = x[:nz], x[nz:]
+    x = ca.MX.sym("x", nz + 2 * K + int(carry_perturbation))
+    z, n = x[:nz], x[nz : nz + 2 * K]
     f = 0.5 * ca.dot(z, ca.mtimes(_dm(nlp.P), z)) + ca.dot(ca.DM(nlp.q), z)
     relative = ca.mtimes(_dm(nlp.points), z) + ca.DM(nlp.offsets)
     entry = np.arange(2 * K * M)
@@ -246,9 +257,13 @@ def solve_lifted_ipopt(
     ``settings.certify_tol`` (m) for the rows: IPOPT's defaults assume a cost gradient of order one.
     ``options`` overrides any IPOPT option (a cold reference start). With ``stall`` (and
     ``settings.stall_window > 0``) a :class:`StallStop` ends the solve where its point has settled
-    (the status ``User_Requested_Stop``, :attr:`LiftedSolution.stalled`)."""
+    (the status ``User_Requested_Stop``, :attr:`LiftedSolution.stalled`). An NLP of at least
+    ``settings.carry_perturbation_from`` variables is built to carry IPOPT's Hessian perturbation
+    from one iteration to the next (:func:`build_ipopt`)."""
     settings = settings or LiftedSettings()
     K, M, nz, m_dyn = nlp.n_items, nlp.points_per_item, len(nlp.q), nlp.D.shape[0]
+    carry = nz + 2 * K >= settings.carry_perturbation_from
+    extra = int(carry)  # the variable v of build_ipopt
     scale = max(float(np.max(np.abs(nlp.gradient(start.z)))), _TINY)
     ipopt = {
         **LIFTED_IPOPT_OPTIONS,
@@ -271,34 +286,36 @@ def solve_lifted_ipopt(
 
         window, tol, ratio = settings.stall_window, settings.stall_tol, settings.stall_ratio
         ipopt["iteration_callback"] = StallStop(
-            nz + 2 * K, lbg, ubg, residual, window, tol, ratio, settings.certify_tol
+            nz + 2 * K + extra, lbg, ubg, residual, window, tol, ratio, settings.certify_tol
         )
     started = time.perf_counter()
-    solver = build_ipopt(nlp, ipopt)
+    solver = build_ipopt(nlp, ipopt, carry)
     built = time.perf_counter() - started
     y = np.zeros(m_dyn) if start.y is None else start.y
     w = np.zeros(nz) if start.w is None else start.w
     # CasADi's Lagrangian is f + lam_g'g + lam_x'x: -lambda on rows held at their lower bound
     lam_g0 = np.concatenate([-y, -np.ravel(start.lam), start.sigma])
-    x0 = np.concatenate([start.z, np.ravel(start.n)])
-    lbx = np.concatenate([nlp.lower, np.full(2 * K, -np.inf)])
-    ubx = np.concatenate([nlp.upper, np.full(2 * K, np.inf)])
-    lam_x0 = np.concatenate([w, np.zeros(2 * K)])
+    x0 = np.concatenate([start.z, np.ravel(start.n), np.zeros(extra)])
+    lbx = np.concatenate([nlp.lower, np.full(2 * K + extra, -np.inf)])
+    ubx = np.concatenate([nlp.upper, np.full(2 * K + extra, np.inf)])
+    lam_x0 = np.concatenate([w, np.zeros(2 * K + extra)])
     started = time.perf_counter()
     sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, lam_g0=lam_g0, lam_x0=lam_x0)
     seconds = time.perf_counter() - started
     stats = solver.stats()
     point = _lifted_point(nlp, *(np.asarray(sol[k]).ravel() for k in ("x", "lam_g", "lam_x")))
     status = str(stats.get("return_status", "unknown"))
-    return LiftedSolution(point, status, int(stats.get("iter_count", -1)), built, seconds)
+    perturbed = int(np.count_nonzero(stats.get("iterations", {}).get("regularization_size", [])))
+    return LiftedSolution(point, status, int(stats.get("iter_count", -1)), built, seconds, perturbed)
 
 
 def _lifted_point(nlp: LiftedNLP, x: np.ndarray, lam_g: np.ndarray, lam_x: np.ndarray) -> LiftedPoint:
-    """The point and multipliers of IPOPT's ``x``, ``lam_g`` and ``lam_x`` on ``nlp``."""
+    """The point and multipliers of IPOPT's ``x``, ``lam_g`` and ``lam_x`` on ``nlp`` (without the
+    variable ``v`` of :func:`build_ipopt` where it has one)."""
     K, M, nz, m_dyn = nlp.n_items, nlp.points_per_item, len(nlp.q), nlp.D.shape[0]
     return LiftedPoint(
         z=x[:nz],
-        n=x[nz:].reshape(K, 2),
+        n=x[nz : nz + 2 * K].reshape(K, 2),
         lam=np.maximum(-lam_g[m_dyn : m_dyn + K * M], 0.0).reshape(K, M),
         sigma=np.maximum(lam_g[m_dyn + K * M :], 0.0),
         y=-lam_g[:m_dyn],

@@ -114,6 +114,29 @@ def test_the_kkt_residual_sees_a_moved_point_and_unbalanced_forces(nominal):
     assert kkt_residual(nlp, bare) >= 0.5
 
 
+def test_a_carried_hessian_perturbation_reaches_the_same_point(nominal):
+    """With the extra variable of ``build_ipopt(carry_perturbation=True)`` IPOPT finds the Hessian
+    degenerate in its first three iterations and perturbs it on every iteration after them, where
+    the plain NLP needs no perturbation on most iterations; both end at the same point."""
+    problem, weights, shape, guess, solver, result = nominal
+    scp = CentralSCP(shape)
+    scp.solve(problem, weights, guess, coarse_only=True)
+    required = solver.rows.required(problem)
+    items, start = solver.start(problem, scp.coarse_end, required)
+    nlp = LiftedNLP.build(solver.rows, problem, scp.coarse_end.data, items, required)
+    assert len(nlp.q) + 2 * nlp.n_items < LiftedSettings().carry_perturbation_from  # the default: plain
+    plain = solve_lifted_ipopt(nlp, start, LiftedSettings())
+    carried = solve_lifted_ipopt(nlp, start, LiftedSettings(carry_perturbation_from=0))
+    assert plain.success and carried.success, (plain.status, carried.status)
+    assert plain.perturbed_iterations < plain.iterations / 2, (plain.perturbed_iterations, plain.iterations)
+    assert carried.perturbed_iterations >= carried.iterations - 3, (carried.perturbed_iterations, carried.iterations)
+    assert carried.point.z.shape == plain.point.z.shape and carried.point.n.shape == plain.point.n.shape
+    assert abs(nlp.objective(carried.point.z) - nlp.objective(plain.point.z)) <= 1e-9 * abs(
+        nlp.objective(plain.point.z)
+    )
+    assert kkt_residual(nlp, carried.point) <= LiftedSettings().kkt_tol
+
+
 def test_coarse_only_stops_where_the_fine_phase_starts():
     problem, weights, shape = bench_case(3)
     guess = TrajectorySet(*initial_guess(problem))
