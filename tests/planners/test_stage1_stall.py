@@ -15,9 +15,10 @@ from planners.solvers.settings import LiftedSettings
 from planners.stage1 import fine
 from planners.stage1.fine import CentralLifted, lifted_reference
 from planners.stage1.initial_guess import initial_guess
-from planners.stage1.lifted import StallStop, solve_lifted_ipopt
+from planners.stage1.lifted import solve_lifted_ipopt
 from planners.stage1.nlp import CentralShape
 from planners.stage1.scp import CentralSCP
+from planners.stage1.stall import StallStop
 
 
 def stalling_first_solve(calls: list):
