@@ -231,9 +231,12 @@ class LiftedSettings:
     iterations, eight at the same point to 2e-11, two lower (3.2e-6, 2.4e-7) and one 7.0e-8
     higher. On the 30 of the nominal case, paper-scaling N = 5 and Monte Carlo draws 0-4 (at most
     9,000 variables), where IPOPT needs no perturbation on most iterations, it costs more than it
-    saves: 40.6 -> 46.0 s, 2,632 -> 3,485 iterations. Between the two (paper-scaling N = 6 to 9)
-    it is not measured; the default carries it from N = 8. ``0`` carries it on every NLP, ``inf``
-    on none.
+    saves: 40.6 -> 46.0 s, 2,632 -> 3,485 iterations. Carried on every NLP of paper-scaling
+    N = 6 (9,300 to 11,400 variables): 61 -> 48 s, the same points to 1e-11; N = 7 (12,000 to
+    14,200): 84 -> 82 s, and the problem without agent 6 at another KKT point 9.0e-4 higher; N = 8
+    (14,900 to 17,400): 188 -> 149 s, seven at the same point to 2e-11 and two 7e-8 apart. The
+    default leaves N <= 7 as it was, and N = 8's leave-one-out problems sit at the threshold (some
+    carried, some not, by their item counts). ``0`` carries it on every NLP, ``inf`` on none.
     """
 
     screen_margin: float = 1.0

@@ -40,7 +40,9 @@ point method with inertia correction on a sparse symmetric indefinite LDL' facto
 lifted NLP is written as a CasADi ``MX`` graph of a few sparse products, so building it costs
 little at any item count. A hand-written interior point with QDLDL was prototyped against it: its
 factorizations are 4-7x cheaper, but it needs more iterations than IPOPT (docs/performance.md, "What
-limits it"), so IPOPT stays. When IPOPT fails, or the solution is not certified or its scaled KKT
+limits it"), so IPOPT stays; on large NLPs it is made to carry its Hessian perturbation from one
+iteration to the next, the hand-written solver's one saving that IPOPT can have
+(``LiftedSettings.carry_perturbation_from``). When IPOPT fails, or the solution is not certified or its scaled KKT
 residual is above ``kkt_tol``, the plain SCP runs from the guess instead (the record says so).
 """
 
