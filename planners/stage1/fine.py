@@ -42,8 +42,9 @@ little at any item count. A hand-written interior point with QDLDL was prototype
 factorizations are 4-7x cheaper, but it needs more iterations than IPOPT (docs/performance.md, "What
 limits it"), so IPOPT stays; on large NLPs it is made to carry its Hessian perturbation from one
 iteration to the next, the hand-written solver's one saving that IPOPT can have
-(``LiftedSettings.carry_perturbation_from``). When IPOPT fails, or the solution is not certified or its scaled KKT
-residual is above ``kkt_tol``, the plain SCP runs from the guess instead (the record says so).
+(``LiftedSettings.carry_perturbation_from``). When IPOPT fails, or the solution is not certified
+or its scaled KKT residual is above ``kkt_tol``, the plain SCP runs from the guess instead (the
+record says so).
 """
 
 from __future__ import annotations

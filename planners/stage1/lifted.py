@@ -134,7 +134,8 @@ class LiftedSolution:
 
     @property
     def stalled(self) -> bool:
-        """Stopped by :class:`~planners.stage1.stall.StallStop`: the point held, its objective no longer moving."""
+        """Stopped by :class:`~planners.stage1.stall.StallStop`: the point held, its objective no
+        longer moving."""
         return self.status == "User_Requested_Stop"
 
 
