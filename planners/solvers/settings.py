@@ -234,7 +234,7 @@ class LiftedSettings:
     saves: 40.6 -> 46.0 s, 2,632 -> 3,485 iterations. Carried on every NLP of paper-scaling
     N = 6 (9,300 to 11,400 variables): 61 -> 48 s, the same points to 1e-11; N = 7 (12,000 to
     14,200): 84 -> 82 s, and the problem without agent 6 at another KKT point 9.0e-4 higher; N = 8
-    (14,900 to 17,400): 188 -> 149 s, seven at the same point to 2e-11 and two 7e-8 apart. The
+    (14,900 to 17,400): 188 -> 149 s, seven at the same point to 2e-11, two 3e-8 and 7e-8 apart. The
     default leaves N <= 7 as it was, and N = 8's leave-one-out problems sit at the threshold (some
     carried, some not, by their item counts). ``0`` carries it on every NLP, ``inf`` on none.
     """
