@@ -98,13 +98,20 @@ def test_the_lifted_nlp_carries_the_scp_rows(nominal):
     )
 
 
-def test_the_kkt_residual_sees_a_moved_point_and_unbalanced_forces(nominal):
-    problem, weights, shape, guess, solver, result = nominal
+@pytest.fixture(scope="module")
+def coarse_nlp(nominal):
+    """The nominal allocation's first lifted NLP and its start, at the SCP's coarse end."""
+    problem, weights, shape, guess, solver, _ = nominal
     scp = CentralSCP(shape)
     scp.solve(problem, weights, guess, coarse_only=True)
-    end = scp.coarse_end
-    items, start = solver.start(problem, end, solver.rows.required(problem))
-    nlp = LiftedNLP.build(solver.rows, problem, end.data, items, solver.rows.required(problem))
+    required = solver.rows.required(problem)
+    items, start = solver.start(problem, scp.coarse_end, required)
+    return LiftedNLP.build(solver.rows, problem, scp.coarse_end.data, items, required), items, start
+
+
+def test_the_kkt_residual_sees_a_moved_point_and_unbalanced_forces(nominal, coarse_nlp):
+    solver = nominal[4]
+    nlp, items, start = coarse_nlp
     # the coarse end is not a KKT point of the lifted NLP: its QP was solved to 1e-5, and the forces of
     # its edge contacts need not act along the directions
     assert kkt_residual(nlp, start) > 1e-4
@@ -114,16 +121,11 @@ def test_the_kkt_residual_sees_a_moved_point_and_unbalanced_forces(nominal):
     assert kkt_residual(nlp, bare) >= 0.5
 
 
-def test_a_carried_hessian_perturbation_reaches_the_same_point(nominal):
+def test_a_carried_hessian_perturbation_reaches_the_same_point(coarse_nlp):
     """With the extra variable of ``build_ipopt(carry_perturbation=True)`` IPOPT finds the Hessian
     degenerate in its first three iterations and perturbs it on every iteration after them, where
     the plain NLP needs no perturbation on most iterations; both end at the same point."""
-    problem, weights, shape, guess, solver, result = nominal
-    scp = CentralSCP(shape)
-    scp.solve(problem, weights, guess, coarse_only=True)
-    required = solver.rows.required(problem)
-    items, start = solver.start(problem, scp.coarse_end, required)
-    nlp = LiftedNLP.build(solver.rows, problem, scp.coarse_end.data, items, required)
+    nlp, _, start = coarse_nlp
     assert len(nlp.q) + 2 * nlp.n_items < LiftedSettings().carry_perturbation_from  # the default: plain
     plain = solve_lifted_ipopt(nlp, start, LiftedSettings())
     carried = solve_lifted_ipopt(nlp, start, LiftedSettings(carry_perturbation_from=0))
