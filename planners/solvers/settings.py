@@ -237,6 +237,10 @@ class LiftedSettings:
     (14,900 to 17,400): 188 -> 149 s, seven at the same point to 2e-11, two 3e-8 and 7e-8 apart. The
     default leaves N <= 7 as it was, and N = 8's leave-one-out problems sit at the threshold (some
     carried, some not, by their item counts). ``0`` carries it on every NLP, ``inf`` on none.
+
+    ``retain_heap``: each IPOPT solve runs in :func:`planners.solvers.heap.retained_heap`, so that
+    MUMPS's workspace, allocated and freed on every factorization, stays in the process instead of
+    being mapped from the kernel each time (glibc; the same iterates bit for bit).
     """
 
     screen_margin: float = 1.0
@@ -252,6 +256,7 @@ class LiftedSettings:
     stall_tol: float = 1e-9
     stall_ratio: float = 0.9
     carry_perturbation_from: float = 15_000
+    retain_heap: bool = True
 
 
 # -- QP profiles and their retry chains -------------------------------------------------------------

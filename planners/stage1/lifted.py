@@ -35,6 +35,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from planners.problem import Problem
+from planners.solvers.heap import retained_heap
 from planners.solvers.settings import LIFTED_IPOPT_OPTIONS, LiftedSettings
 from planners.stage1.rows import SeparationRows
 from planners.stage1.stall import StallStop
@@ -194,7 +195,8 @@ def solve_lifted_ipopt(
     ``settings.stall_window > 0``) a :class:`~planners.stage1.stall.StallStop` ends the solve where
     its point has settled (the status ``User_Requested_Stop``, :attr:`LiftedSolution.stalled`). An
     NLP of at least ``settings.carry_perturbation_from`` variables is built to carry IPOPT's Hessian
-    perturbation from one iteration to the next (:func:`build_ipopt`)."""
+    perturbation from one iteration to the next (:func:`build_ipopt`). With ``settings.retain_heap``
+    the solve runs in :func:`~planners.solvers.heap.retained_heap`."""
     settings = settings or LiftedSettings()
     K, M, nz, m_dyn = nlp.n_items, nlp.points_per_item, len(nlp.q), nlp.D.shape[0]
     carry = nz + 2 * K >= settings.carry_perturbation_from
@@ -235,7 +237,8 @@ def solve_lifted_ipopt(
     ubx = np.concatenate([nlp.upper, np.full(2 * K + extra, np.inf)])
     lam_x0 = np.concatenate([w, np.zeros(2 * K + extra)])
     started = time.perf_counter()
-    sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, lam_g0=lam_g0, lam_x0=lam_x0)
+    with retained_heap(settings.retain_heap):
+        sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, lam_g0=lam_g0, lam_x0=lam_x0)
     seconds = time.perf_counter() - started
     stats = solver.stats()
     point = _lifted_point(nlp, *(np.asarray(sol[k]).ravel() for k in ("x", "lam_g", "lam_x")))

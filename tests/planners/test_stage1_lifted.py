@@ -139,6 +139,18 @@ def test_a_carried_hessian_perturbation_reaches_the_same_point(coarse_nlp):
     assert kkt_residual(nlp, carried.point) <= LiftedSettings().kkt_tol
 
 
+def test_the_retained_heap_changes_no_iterate(coarse_nlp):
+    """Where MUMPS's workspace comes from (:func:`planners.solvers.heap.retained_heap`) changes
+    nothing IPOPT computes: the same iterations and the same point, bit for bit."""
+    nlp, _, start = coarse_nlp
+    mapped = solve_lifted_ipopt(nlp, start, LiftedSettings(retain_heap=False))
+    retained = solve_lifted_ipopt(nlp, start, LiftedSettings(retain_heap=True))
+    assert mapped.success, mapped.status
+    assert (retained.status, retained.iterations) == (mapped.status, mapped.iterations)
+    for field in ("z", "n", "lam", "sigma", "y", "w"):
+        assert np.array_equal(getattr(retained.point, field), getattr(mapped.point, field)), field
+
+
 def test_coarse_only_stops_where_the_fine_phase_starts():
     problem, weights, shape = bench_case(3)
     guess = TrajectorySet(*initial_guess(problem))
