@@ -1,4 +1,4 @@
-"""Freed memory kept in the process while a large IPOPT solve runs (glibc's ``mallopt``).
+"""Freed memory kept in the process while a lifted IPOPT solve runs (glibc's ``mallopt``).
 
 IPOPT's MUMPS allocates its factorization workspace on every factorization and frees it after.
 glibc maps a block above its mmap threshold (at most 32 MiB) from the kernel and unmaps it when it
