@@ -19,6 +19,9 @@ misreports x100 as in the paper's nominal case, and for each variant asked for:
   ``pipeline_max_s`` the slowest leave-one-out pipeline's (each timed where it ran), ``dispatch_s``
   the measured round trip of one pipeline's arguments and result through a warm spawned worker
   (0 for P1 and P6, whose pivots stay in the calling process);
+- ``pipeline_total_s``: the leave-one-out pipelines' own wall times summed, and ``one_process_s``
+  ``allocation_s + pipeline_total_s + execution_s``: what the run takes in one process, also when
+  the bench ran with ``workers > 1`` (there ``mechanism_s`` is the wall time with those workers);
 - ``agent_qp_s``: median of one agent-level execution QP;
 - ``stage1_iterations``: median SCP (or IPOPT) iterations over every Stage-1 solve of those runs
   (the allocation's and the leave-one-out ones); ``fallbacks``: IPOPT fallbacks (of the SCP Stage
@@ -78,6 +81,8 @@ class BenchRow:
     execution_s: float
     allocation_s: float
     pipeline_max_s: float
+    pipeline_total_s: float
+    one_process_s: float
     dispatch_s: float
     critical_path_s: float
     agent_qp_s: float
@@ -154,6 +159,7 @@ def bench_agents(
     peak = peak_rss_mb()
     allocation_s = timings.get("allocation_s", np.nan)
     pipeline_max_s = timings.get("pipeline_max_s", 0.0)
+    pipeline_total_s = timings.get("pipeline_total_s", 0.0)
     # a transfer-free variant (P1) and P6 (pivots on the range in this process) dispatch nothing
     dispatches = planners.VARIANT_SPECS[variant].transfers and not planners.VARIANT_SPECS[variant].in_range
     dispatch_s = dispatch_overhead_s(outcomes[0], problem, lam, variant) if dispatches else 0.0
@@ -187,6 +193,8 @@ def bench_agents(
         execution_s=timings.get("execution_s", np.nan),
         allocation_s=allocation_s,
         pipeline_max_s=pipeline_max_s,
+        pipeline_total_s=pipeline_total_s,
+        one_process_s=allocation_s + pipeline_total_s + timings.get("execution_s", np.nan),
         dispatch_s=dispatch_s,
         critical_path_s=max(allocation_s, pipeline_max_s) + dispatch_s + timings.get("execution_s", np.nan),
         agent_qp_s=_median(qp_seconds),

@@ -72,8 +72,8 @@ def bench_table(report: dict) -> str:
     variants = ", ".join(report.get("variants", ["P4"]))
     table = Table(title=f"{variants} mechanism with transfers - {report['date']}", title_justify="left")
     columns = (
-        "N", "variant", "mechanism", "x P4", "critical path", "stage 1", "stage 2", "final", "pivot", "execution",
-        "agent QP",
+        "N", "variant", "mechanism", "x P4", "critical path", "one process", "stage 1", "stage 2", "final", "pivot",
+        "execution", "agent QP",
         "baseline stage 1", "speedup", "J gap", "calls", "paper central", "paper agent",
     )  # fmt: skip
     for col in columns:
@@ -85,6 +85,7 @@ def bench_table(report: dict) -> str:
             f"{row['mechanism_s']:.3f}",
             _ratio(row.get("p4_ratio")),
             "-" if row.get("critical_path_s") is None else f"{row['critical_path_s']:.3f}",
+            "-" if row.get("one_process_s") is None else f"{row['one_process_s']:.3f}",
             f"{row['stage1_s']:.3f}",
             f"{row['stage2_s']:.3f}",
             f"{row['final_s']:.3f}",

@@ -90,6 +90,8 @@ def run(
         # the slowest leave-one-out pipeline (its wall time where it ran): with a worker per
         # pipeline, the run's critical path is the longer of it and the allocation
         timings["pipeline_max_s"] = max(tr.pipeline_seconds, default=0.0)
+        # their wall times summed: what the pipelines take in one process, wherever they ran
+        timings["pipeline_total_s"] = float(sum(tr.pipeline_seconds))
 
     exec_started = time.perf_counter()
     if not spec.corridors:  # no corridor: agents fly the Stage-1 reference

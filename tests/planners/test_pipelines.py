@@ -32,11 +32,13 @@ def test_ray_pipelines_give_the_in_process_numbers(local_ray, compact_run):
     for field in ("transfer", "pivot_cost", "reported_cost", "true_cost", "states", "controls"):
         np.testing.assert_array_equal(getattr(on_ray, field), getattr(serial, field), err_msg=field)
     assert on_ray.central_calls == serial.central_calls
+    # each pipeline timed in its Ray task: the slowest and their sum
+    assert 0 < on_ray.timings["pipeline_max_s"] <= on_ray.timings["pipeline_total_s"]
 
 
 def test_each_pipeline_is_timed_where_it_ran(compact_run):
     outcome = compact_run("P4")
-    assert 0 < outcome.timings["pipeline_max_s"] <= outcome.timings["pivot_s"]
+    assert 0 < outcome.timings["pipeline_max_s"] <= outcome.timings["pipeline_total_s"] <= outcome.timings["pivot_s"]
     assert 0 < outcome.timings["allocation_s"] <= outcome.timings["total_s"]
 
 

@@ -50,6 +50,10 @@ def test_report_rows_carry_the_pinned_keys(two_agent_report):
     # the critical path with a worker per pipeline: the longer of the allocation and the slowest pipeline
     assert 0 < row["pipeline_max_s"] <= row["pivot_s"] and 0 < row["allocation_s"] < row["mechanism_s"]
     assert 0 < row["dispatch_s"] < 1.0
+    # in one process the pipelines are the transfers' time, and the run their sum with the allocation
+    assert row["pipeline_max_s"] <= row["pipeline_total_s"] <= row["pivot_s"]
+    assert row["one_process_s"] == pytest.approx(row["allocation_s"] + row["pipeline_total_s"] + row["execution_s"])
+    assert row["one_process_s"] <= row["mechanism_s"]
     assert row["critical_path_s"] == pytest.approx(
         max(row["allocation_s"], row["pipeline_max_s"]) + row["dispatch_s"] + row["execution_s"]
     )
