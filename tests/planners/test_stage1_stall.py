@@ -1,6 +1,7 @@
 """The lifted phase's stall rule (step 3b of :mod:`planners.stage1.fine`): :class:`StallStop`
 stops a solve whose point has settled while its KKT residual crawls, and the lifted phase restarts
-it from that point; a singular tail on paper-scaling N = 5 is cut and ends where it ended."""
+it from that point; paper-scaling N = 5's problem without agent 0, which has a singular tail on
+some CPUs, ends certified within 400 IPOPT iterations on any."""
 
 from __future__ import annotations
 
@@ -110,17 +111,20 @@ def test_the_last_solve_the_restart_limit_allows_runs_to_its_own_end(monkeypatch
 
 @pytest.mark.slow
 def test_the_stall_rule_cuts_a_singular_tail():
-    """Paper-scaling N = 5 with the x100 report, the problem without agent 0: IPOPT's first lifted
-    solve settles by iteration ~100 and then spends ~600 more in a singular tail (docs/performance.md,
-    "What limits it"); the stall rule stops it there, and the restart ends certified at the point
-    the tail reaches (the end without the rule, 914 IPOPT iterations, is 7e-13 lower)."""
+    """Paper-scaling N = 5 with the x100 report, the problem without agent 0: on an AVX-512 CPU
+    IPOPT's first lifted solve settles by iteration ~100 and then spends ~600 more in a singular tail
+    (docs/performance.md, "What limits it"); the stall rule stops it there, and the restart ends
+    certified at the point the tail reaches (the end without the rule, 914 IPOPT iterations, is 7e-13
+    lower). Where IPOPT's path misses the tail (an AMD EPYC with AVX2: 181 iterations in two solves,
+    no stall) the same bounds hold, so the test asserts the bounds and not the stall: the rule's own
+    decisions are pinned on fixed sequences above, on every CPU."""
     problem, weights, _ = bench_case(5)
     problem, weights = problem.without(0), weights[1:]
     dims = (problem.n_agents, problem.horizon, len(problem.obstacles), problem.dynamics.dt)
     solver = CentralLifted(CentralShape(*dims, inter_sample=True))
     result = solver.solve(problem, weights, TrajectorySet(*initial_guess(problem)))
     report = solver.last_report
-    assert report.stalls >= 1 and report.iterations < 400, result.record
+    assert report.iterations < 400, result.record
     assert report.kkt <= solver.settings.kkt_tol and report.margin >= -solver.settings.certify_tol
     reference, solution = lifted_reference(problem, weights, result.trajectories, solver.shape)
     assert solution.success and reference >= result.objective - QUALITY * abs(result.objective)
