@@ -160,6 +160,7 @@ def bench_agents(
     allocation_s = timings.get("allocation_s", np.nan)
     pipeline_max_s = timings.get("pipeline_max_s", 0.0)
     pipeline_total_s = timings.get("pipeline_total_s", 0.0)
+    execution_s = timings.get("execution_s", np.nan)
     # a transfer-free variant (P1) and P6 (pivots on the range in this process) dispatch nothing
     dispatches = planners.VARIANT_SPECS[variant].transfers and not planners.VARIANT_SPECS[variant].in_range
     dispatch_s = dispatch_overhead_s(outcomes[0], problem, lam, variant) if dispatches else 0.0
@@ -190,13 +191,13 @@ def bench_agents(
         stage2_s=timings.get("stage2_s", np.nan),
         final_s=timings.get("final_s", np.nan),
         pivot_s=timings.get("pivot_s", np.nan),
-        execution_s=timings.get("execution_s", np.nan),
+        execution_s=execution_s,
         allocation_s=allocation_s,
         pipeline_max_s=pipeline_max_s,
         pipeline_total_s=pipeline_total_s,
-        one_process_s=allocation_s + pipeline_total_s + timings.get("execution_s", np.nan),
+        one_process_s=allocation_s + pipeline_total_s + execution_s,
         dispatch_s=dispatch_s,
-        critical_path_s=max(allocation_s, pipeline_max_s) + dispatch_s + timings.get("execution_s", np.nan),
+        critical_path_s=max(allocation_s, pipeline_max_s) + dispatch_s + execution_s,
         agent_qp_s=_median(qp_seconds),
         baseline_stage1_s=baseline_s,
         stage1_sampled_s=sampled_s,

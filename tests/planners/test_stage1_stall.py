@@ -110,7 +110,7 @@ def test_the_last_solve_the_restart_limit_allows_runs_to_its_own_end(monkeypatch
 
 
 @pytest.mark.slow
-def test_the_stall_rule_cuts_a_singular_tail():
+def test_the_singular_tail_case_ends_certified_within_400_iterations():
     """Paper-scaling N = 5 with the x100 report, the problem without agent 0: on an AVX-512 CPU
     IPOPT's first lifted solve settles by iteration ~100 and then spends ~600 more in a singular tail
     (docs/performance.md, "What limits it"); the stall rule stops it there, and the restart ends
